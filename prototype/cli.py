@@ -1,0 +1,232 @@
+"""``prototype <command>``: a thin command-line layer over the API.
+
+Commands: ``simulate``, ``check``, ``mesh``, ``rig``, ``jred``. Bad input
+prints one line ``prototype: error: ...`` on stderr and exits with status 2;
+a failed check exits with status 1.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import PrototypeError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, status 2, like every other input error
+        self.exit(2, f"prototype: error: {message}\n")
+
+
+def _add_rig(p):
+    p.add_argument("--rig", default="paper", help="bundled rig name (paper, paper-published, paper-cad) or rig file path")
+
+
+def _positive_float(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 0")
+    return v
+
+
+def _positive_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
+    return v
+
+
+def build_parser():
+    parser = _Parser(prog="prototype", description="Virtual prototype of a servo-actuated slider-crank.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("simulate", help="simulate cycles of a motion on a rig; writes summary, time series, figures")
+    _add_rig(p)
+    p.add_argument("--law", default="poly5", help="'poly5' (the rig's reference cycle) or a law.json file")
+    p.add_argument("--payload", type=_positive_float, default=None, metavar="KG", help="payload mass [kg]")
+    p.add_argument("--cycles", type=_positive_int, default=1)
+    p.add_argument("--fidelity", choices=("multibody", "reduced"), default="multibody")
+    p.add_argument("--step", type=float, default=125e-6, help="mechanical step [s] (default 125e-6)")
+    p.add_argument("--substeps", type=_positive_int, default=2, help="electrical sub-steps per step (default 2)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--out", required=True, metavar="DIR")
+
+    p = sub.add_parser("check", help="model check of a rig: mesh consistency and controller stability")
+    p.add_argument("rig", nargs="?", default="paper")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("mesh", help="mass properties of a mesh file")
+    p.add_argument("path")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--mass", type=float, metavar="KG")
+    g.add_argument("--density", type=float, metavar="KG_M3")
+    p.add_argument("--units", default="m", help="units of the mesh coordinates: m or mm (default m)")
+    p.add_argument("--about", type=float, nargs=3, metavar=("X", "Y", "Z"), help="also the inertia about this point [m]")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("rig", help="list bundled rigs or show a rig's parameters and consistency report")
+    p.add_argument("rig", nargs="?")
+
+    p = sub.add_parser("jred", help="J_red and dJ_red/dtheta over the crank angle (CSV + figure)")
+    _add_rig(p)
+    p.add_argument("--out", required=True, metavar="DIR")
+    return parser
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def _cmd_simulate(args):
+    from .motion.cam import Cam
+    from .rig import load_rig
+    from .simulation import Simulation, cam_from_rig
+
+    rig = load_rig(args.rig)
+    if args.payload is not None:
+        rig = rig.with_payload(args.payload)
+    cam = cam_from_rig(rig) if args.law == "poly5" else Cam.load(args.law)
+    out = Path(args.out)
+    sim = Simulation(rig, cam, fidelity=args.fidelity, step=args.step, substeps=args.substeps)
+    print(f"simulating {args.cycles} cycle(s) of {cam.cycle_time:g} s on rig '{rig.name}' ({args.fidelity}) ...",
+          file=sys.stderr)
+    result = sim.run(cycles=args.cycles)
+    sim.close()
+    out.mkdir(parents=True, exist_ok=True)
+    result.save(out)
+    if not args.no_figures:
+        from . import plots
+
+        plots.simulation_figures(result, out)
+    _print_summary(result.summary())
+    print(f"wrote {out / 'summary.json'}, {out / 'timeseries.csv'}" + ("" if args.no_figures else " and figures"))
+    return 0
+
+
+def _print_summary(s):
+    def line(c, label):
+        L = c["losses_J"]
+        return (
+            f"{label:>14s}: grid energy {c['grid_energy_J']:8.3f} J   peak grid power {c['peak_grid_power_W']:8.1f} W   "
+            f"max tracking error {c['max_tracking_error_deg']:.3f} deg   max v_dc {c['max_dc_bus_voltage_V']:.1f} V   "
+            f"ledger residual {c['ledger_residual_rel']:.1e}\n{'':16s}losses [J]: "
+            + ", ".join(f"{k} {v:.3f}" for k, v in L.items())
+        )
+
+    print(line(s, "first cycle"))
+    if s["cycles"] > 1:
+        print(line(s["settled_cycle"], "last cycle"))
+
+
+def _cmd_check(args):
+    from .rig import consistency_report, format_consistency_report, load_rig
+    from .simulation import Simulation
+
+    rig = load_rig(args.rig)
+    rows = consistency_report(rig)
+    sim = Simulation(rig, fidelity="reduced")
+    loops = sim.stability()
+    ok = all(l.stable for l in loops)
+    if args.json:
+        print(json.dumps({
+            "rig": rig.name,
+            "bodies": rows,
+            "stability": [
+                {"loop": l.loop, "stable": l.stable, "worst_spectral_radius": l.worst,
+                 "worst_inertia_kg_m2": l.worst_inertia, "inertias_kg_m2": l.inertias.tolist(),
+                 "spectral_radius": l.spectral_radius.tolist()} for l in loops
+            ],
+            "stable": ok,
+        }, indent=2))
+    else:
+        print(format_consistency_report(rig, rows))
+        print()
+        print(f"Stability of the sampled cascade (linearised, J_red from {loops[0].inertias[0]:.4g} to "
+              f"{loops[0].inertias[-1]:.4g} kg m^2 along the reference cycle):")
+        for l in loops:
+            print(f"  {l.loop:9s} loop: max spectral radius {l.worst:.4f} at J = {l.worst_inertia:.4g} kg m^2  "
+                  f"{'stable' if l.stable else 'UNSTABLE'}")
+        if not ok:
+            bad = next(l for l in loops if not l.stable)
+            print(f"rig '{rig.name}' REJECTED: the {bad.loop} loop is unstable (spectral radius {bad.worst:.4f} > 1)")
+    return 0 if ok else 1
+
+
+def _cmd_mesh(args):
+    from . import cad
+
+    report = cad.mesh_report(args.path, units=args.units, mass=args.mass, density=args.density, about=args.about)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(cad.format_mesh_report(report))
+    return 0
+
+
+def _cmd_rig(args):
+    from .rig import bundled_rigs, format_consistency_report, load_rig
+
+    if args.rig is None:
+        for name in bundled_rigs():
+            print(f"{name:16s} {load_rig(name).description}")
+        return 0
+    rig = load_rig(args.rig)
+    flat = rig.to_flat_dict()
+    for k, v in flat.items():
+        print(f"{k:40s} {v}")
+    for n in rig.notes:
+        print(f"note: {n}")
+    print()
+    print(format_consistency_report(rig))
+    return 0
+
+
+def load_study(name):
+    """Import ``studies/NAME.py`` of the project checkout (studies are scripts, not package modules)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parent.parent / "studies" / f"{name}.py"
+    if not path.exists():
+        raise PrototypeError(f"study script {str(path)!r} not found (install the project from its checkout: pip install -e .)")
+    spec = importlib.util.spec_from_file_location(f"studies_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _cmd_jred(args):
+    load_study("jred").main(args.out, rig=args.rig)
+    print(f"wrote {Path(args.out) / 'jred.csv'} and {Path(args.out) / 'jred.png'}")
+    return 0
+
+
+_COMMANDS = {
+    "simulate": _cmd_simulate,
+    "check": _cmd_check,
+    "mesh": _cmd_mesh,
+    "rig": _cmd_rig,
+    "jred": _cmd_jred,
+}
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return _COMMANDS[args.command](args)
+    except PrototypeError as exc:
+        print(f"prototype: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("prototype: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

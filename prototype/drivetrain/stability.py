@@ -1,0 +1,119 @@
+"""Stability of the sampled cascade controller (MODEL.md section 4).
+
+The loops are linearised around standstill with a rigid crank of constant
+inertia ``J`` (no gravity, no friction, limits off) and discretised exactly as
+the simulation discretises them: the map of the whole hybrid state (motor
+currents, crank angle and speed, controller integrators, held and pending
+outputs) over one base period (the position period, a multiple of the
+others) is obtained column by column from the very drive-train kernel the
+simulation runs (:func:`prototype.drivetrain.train.advance`). Its spectral
+radius must be below one. This is done for the current loop alone (speed set
+to zero, ``i_q*`` held), the velocity loop with the current loop inside
+(position loop open) and the full cascade, each over a range of ``J``
+(the range of ``J_red`` along the motion).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from . import train as tr
+
+LOOPS = ("current", "velocity", "position")
+
+# state entries that carry each loop's linear dynamics ("theta"/"omega": the crank)
+_CURRENT = (tr.S_IDM, tr.S_IQM, tr.S_VD, tr.S_VQ, tr.S_VD_NEXT, tr.S_VQ_NEXT, tr.S_INT_D, tr.S_INT_Q)
+_VELOCITY = _CURRENT + (tr.S_IQREF, tr.S_IQREF_NEXT, tr.S_INT_V)
+_POSITION = _VELOCITY + (tr.S_WPOS, tr.S_WPOS_NEXT)
+_STATES = {"current": (_CURRENT, ()), "velocity": (_VELOCITY, ("omega",)), "position": (_POSITION, ("omega", "theta"))}
+#: a loop counts as stable when its spectral radius is at most this (a decoupled
+#: integrator with zero gain has an eigenvalue of exactly one)
+MARGINAL = 1.0 + 1e-9
+
+
+@njit(cache=True)
+def _period_map(s, m, q, theta, omega, inertia, n_steps, n_sub, lock_speed, zeros):
+    """Advance the linear plant over ``n_steps`` mechanical steps; returns theta, omega."""
+    dummy = np.zeros((1, tr.N_L))
+    h = n_sub * q[tr.Q_DT]
+    for _ in range(n_steps):
+        tau = tr.advance(s, m, q, theta, omega, omega, zeros, zeros, n_sub, dummy, -1)
+        if not lock_speed:
+            # exact integration of J theta'' = tau over the step (tau constant)
+            theta = theta + omega * h + 0.5 * tau / inertia * h * h
+            omega = omega + tau / inertia * h
+    return theta, omega
+
+
+@dataclass(frozen=True)
+class LoopStability:
+    """Spectral radius of one loop over the inertia range."""
+
+    loop: str
+    inertias: np.ndarray
+    spectral_radius: np.ndarray
+
+    @property
+    def worst(self) -> float:
+        return float(np.max(self.spectral_radius))
+
+    @property
+    def worst_inertia(self) -> float:
+        return float(self.inertias[int(np.argmax(self.spectral_radius))])
+
+    @property
+    def stable(self) -> bool:
+        return self.worst <= MARGINAL
+
+
+def loop_matrix(m, q, loop, inertia, n_sub):
+    """Monodromy matrix of the sampled ``loop`` over one position period.
+
+    Parameters
+    ----------
+    m, q : ndarray
+        Motor and drive-train parameter vectors.
+    loop : {'current', 'velocity', 'position'}
+    inertia : float
+        Constant crank inertia [kg m^2].
+    n_sub : int
+        Sub-steps per mechanical step.
+    """
+    q = q.copy()
+    q[tr.Q_LIMITS] = 0.0
+    q[tr.Q_PLI] = 0.0
+    q[tr.Q_AFE] = 1.0  # bus held: the loops see a constant voltage limit (limits are off anyway)
+    q[tr.Q_MODE] = {"current": 2, "velocity": 1, "position": 0}[loop]
+    q[tr.Q_IQFIX] = 0.0
+    q[tr.Q_WDFIX] = 0.0
+    n_p = int(q[tr.Q_NP])
+    n_steps = n_p // n_sub
+    lock = loop == "current"
+    dyn, mech = _STATES[loop]
+    n = len(dyn) + len(mech)
+    zeros = np.zeros(n_p * n_steps + n_p + 1)
+    mat = np.zeros((n, n))
+    for col in range(n):
+        s = tr.default_state(q[tr.Q_CAP], q[tr.Q_VUP])
+        x = {"theta": 0.0, "omega": 0.0}
+        if col < len(dyn):
+            s[dyn[col]] = 1.0
+        else:
+            x[mech[col - len(dyn)]] = 1.0
+        theta, omega = _period_map(s, m, q, x["theta"], x["omega"], inertia, n_steps, n_sub, lock, zeros)
+        mat[: len(dyn), col] = s[list(dyn)]
+        for i, name in enumerate(mech):
+            mat[len(dyn) + i, col] = theta if name == "theta" else omega
+    return mat
+
+
+def check_loops(m, q, inertias, n_sub):
+    """Spectral radii of the three loops over ``inertias``; list of :class:`LoopStability`."""
+    inertias = np.asarray(inertias, dtype=float)
+    out = []
+    for loop in LOOPS:
+        rho = np.array([np.max(np.abs(np.linalg.eigvals(loop_matrix(m, q, loop, j, n_sub)))) for j in inertias])
+        out.append(LoopStability(loop, inertias, rho))
+    return out

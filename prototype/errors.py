@@ -1,0 +1,31 @@
+"""Exception types of the project.
+
+Every error a user can cause by bad input is a :class:`PrototypeError`; the
+command line prints its message on one line (no traceback) and exits with
+status 2. Messages name the file, the key and the value, and say what is
+allowed.
+"""
+
+
+class PrototypeError(Exception):
+    """Base class of all errors caused by bad input or an impossible request."""
+
+
+class RigError(PrototypeError):
+    """A rig file or a rig parameter is invalid."""
+
+
+class MeshError(PrototypeError):
+    """A CAD mesh is missing, unreadable or not a valid closed volume."""
+
+
+class LawError(PrototypeError):
+    """A motion law or cam description is invalid."""
+
+
+class SimulationError(PrototypeError):
+    """A simulation diverged or cannot be run with the given settings."""
+
+
+class ControllerUnstableError(SimulationError):
+    """The sampled cascade controller is unstable for this rig."""

@@ -1,0 +1,87 @@
+"""Figures. The only module that imports matplotlib (Agg backend, files only)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({
+        "font.size": 9, "axes.grid": True, "grid.alpha": 0.35, "axes.spines.top": False,
+        "axes.spines.right": False, "figure.dpi": 120, "savefig.bbox": "tight",
+    })
+    return plt
+
+
+def _cycle_marks(ax, result):
+    T = result.meta["cycle_time_s"]
+    for c in range(1, result.meta["cycles"]):
+        ax.axvline(c * T, color="0.5", lw=0.6, ls=":")
+
+
+def simulation_figures(result, out_dir):
+    """Lab-report figures of a run: i_q, tracking error, grid power, DC-bus voltage vs time.
+
+    Writes ``iq.png``, ``tracking_error.png``, ``grid_power.png``,
+    ``dc_bus_voltage.png`` and ``overview.png`` (all four stacked) into ``out_dir``.
+    """
+    plt = _plt()
+    out = Path(out_dir)
+    t = result["t"]
+    title = f"rig {result.meta['rig']}, {result.meta['fidelity']}, payload {result.meta['payload_kg']:g} kg"
+    panels = [
+        ("iq", "q-axis current", [("i_q", "$i_q$", "C0", 1.0), ("i_q_ref", "$i_q^*$", "C1", 1.0)], "current [A]"),
+        ("tracking_error", "tracking error", [("tracking_error", r"$\varepsilon = \theta^* - \theta$", "C3", np.degrees(1.0))],
+         "error [deg]"),
+        ("grid_power", "grid power", [("p_el", "$P_{el}$", "C0", 1.0), ("p_inv", "$P_{inv}$", "C2", 1.0)], "power [W]"),
+        ("dc_bus_voltage", "DC-bus voltage", [("v_dc", "$v_{dc}$", "C4", 1.0)], "voltage [V]"),
+    ]
+    for name, label, lines, ylabel in panels:
+        fig, ax = plt.subplots(figsize=(6.4, 2.8))
+        for key, lab, col, scale in lines:
+            ax.plot(t, result[key] * scale, color=col, lw=0.9, label=lab)
+        _cycle_marks(ax, result)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{label} — {title}", fontsize=9)
+        ax.legend(loc="best", fontsize=8)
+        fig.savefig(out / f"{name}.png")
+        plt.close(fig)
+    fig, axes = plt.subplots(4, 1, figsize=(6.4, 8.4), sharex=True)
+    for ax, (name, label, lines, ylabel) in zip(axes, panels):
+        for key, lab, col, scale in lines:
+            ax.plot(t, result[key] * scale, color=col, lw=0.9, label=lab)
+        _cycle_marks(ax, result)
+        ax.set_ylabel(ylabel)
+        ax.legend(loc="best", fontsize=7)
+    axes[0].set_title(title, fontsize=9)
+    axes[-1].set_xlabel("time [s]")
+    fig.savefig(out / "overview.png")
+    plt.close(fig)
+
+
+def jred_figure(theta_deg, j_red, dj_red, path, rig_name=""):
+    """``J_red`` and ``dJ_red/dtheta`` over the crank angle, two y-axes."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    ax.plot(theta_deg, j_red * 1e3, color="C0", label=r"$J_{red}$")
+    ax.set_xlabel(r"crank angle $\theta_c$ [deg]")
+    ax.set_ylabel(r"$J_{red}$ [$10^{-3}$ kg m$^2$]", color="C0")
+    ax2 = ax.twinx()
+    ax2.plot(theta_deg, dj_red * 1e3, color="C3", ls="--", label=r"$dJ_{red}/d\theta$")
+    ax2.set_ylabel(r"$dJ_{red}/d\theta$ [$10^{-3}$ kg m$^2$/rad]", color="C3")
+    ax2.grid(False)
+    ax.set_xlim(theta_deg[0], theta_deg[-1])
+    ax.set_xticks(np.arange(0, 361, 45))
+    ax.set_title(f"reduced inertia of the slider-crank{(' — rig ' + rig_name) if rig_name else ''}", fontsize=9)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8)
+    fig.savefig(path)
+    plt.close(fig)

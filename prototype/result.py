@@ -1,0 +1,258 @@
+"""Result of a simulation: named time series with units, energy ledger, metrics.
+
+One row per mechanical step. The peak grid power is taken from ``p_el``
+averaged over the controller's base period ``T_p`` (the multi-rate sampling
+pattern repeats every ``T_p`` and puts a +-1 % ripple on ``p_el`` at the
+current-loop rate; the windowed peak is independent of the step, the raw one
+is not). Instantaneous quantities (angles, speeds,
+currents, voltages) are the values at the start of the step; power terms are
+the means over the step (energy of the step divided by its length), so that
+summing ``power * step`` over rows gives every energy exactly.
+
+``result["p_el"]`` gives a series, ``result.units["p_el"]`` its unit,
+``result.summary()`` the JSON-ready metrics (first cycle at the top level,
+every cycle in ``per_cycle``), ``result.save(dir)`` writes ``summary.json``
+and ``timeseries.csv``.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .drivetrain import train as tr
+from .mechanism import kinematics as kin
+
+#: name -> (unit, description)
+SERIES = {
+    "t": ("s", "time at the start of the step"),
+    "cycle": ("-", "cycle index (0 = first)"),
+    "master_angle": ("deg", "master axis angle"),
+    "theta_ref": ("rad", "reference crank angle theta*"),
+    "omega_ref": ("rad/s", "reference crank speed w*"),
+    "alpha_ref": ("rad/s^2", "reference crank acceleration alpha*"),
+    "jerk_ref": ("rad/s^3", "reference crank jerk"),
+    "theta": ("rad", "crank angle"),
+    "omega": ("rad/s", "crank speed"),
+    "tracking_error": ("rad", "theta* - theta"),
+    "omega_set": ("rad/s", "velocity set point w_dag of the position loop"),
+    "i_q_ref": ("A", "q-axis current set point i_q*"),
+    "i_d": ("A", "d-axis stator current"),
+    "i_q": ("A", "q-axis stator current"),
+    "v_d": ("V", "applied d-axis voltage"),
+    "v_q": ("V", "applied q-axis voltage"),
+    "tau_m": ("N m", "motor air-gap torque (mean over the step)"),
+    "tau_ref": ("N m", "reference torque from inverse dynamics (E8)"),
+    "v_dc": ("V", "DC-bus voltage"),
+    "p_el": ("W", "power from the grid P_el"),
+    "p_inv": ("W", "power into the inverter P_inv"),
+    "p_pmsm": ("W", "power into the motor terminals P_pmsm"),
+    "p_mech": ("W", "shaft power P_mech = tau_m w_c"),
+    "p_scm": ("W", "power into the linkage's kinetic and potential energy P_mech - P_f"),
+    "p_cu": ("W", "copper losses P_Cu"),
+    "p_fe": ("W", "iron losses P_Fe"),
+    "p_dq": ("W", "power into the stator inductances P_dq"),
+    "p_li": ("W", "load-independent electronics losses P_li"),
+    "p_cd": ("W", "inverter conduction losses P_cd"),
+    "p_sw": ("W", "inverter switching losses P_sw"),
+    "p_d": ("W", "drain (brake) resistor power P_D"),
+    "p_c": ("W", "power into the DC-bus capacitor P_c"),
+    "p_f": ("W", "friction power in the mechanism P_f"),
+    "p_el_window": ("W", "grid power averaged over the trailing controller base period T_p (peak-power metric)"),
+}
+
+LOSS_KEYS = {
+    "friction": "p_f",
+    "copper": "p_cu",
+    "iron": "p_fe",
+    "switching": "p_sw",
+    "conduction": "p_cd",
+    "load_independent": "p_li",
+    "drain_resistor": "p_d",
+}
+
+
+class Result:
+    """Time series, units, ledger and per-cycle metrics of one run."""
+
+    def __init__(self, series: dict, meta: dict, per_cycle: list, end_state: dict):
+        self.series = series
+        self.meta = meta
+        self.per_cycle = per_cycle
+        self.end_state = end_state
+        self.units = {k: SERIES[k][0] for k in series}
+
+    def __getitem__(self, name):
+        try:
+            return self.series[name]
+        except KeyError:
+            raise KeyError(f"no series {name!r}; available: {', '.join(self.series)}") from None
+
+    def __contains__(self, name):
+        return name in self.series
+
+    @property
+    def names(self):
+        return list(self.series)
+
+    def cycle_slice(self, index: int) -> slice:
+        """Rows of cycle ``index`` (negative counts from the end)."""
+        n = self.meta["cycles"]
+        i = index % n
+        rows = self.meta["rows_per_cycle"]
+        return slice(i * rows, (i + 1) * rows)
+
+    # ------------------------------------------------------------------ building
+    @classmethod
+    def from_run(cls, rig, cam, fidelity, cycles, step, substeps, log, mech, p, state):
+        n = log.shape[0]
+        t = np.arange(n) * step
+        theta_ref, omega_ref, alpha_ref, jerk_ref = (np.asarray(a, dtype=float) for a in cam.sample(t))
+        theta = mech[:n, 0].copy()
+        omega = mech[:n, 1].copy()
+        tau_ref = kin.inverse_dynamics_torque(theta_ref, omega_ref, alpha_ref, p)
+        rows = n // cycles
+        s = {
+            "t": t,
+            "cycle": np.repeat(np.arange(cycles), rows).astype(float),
+            "master_angle": np.asarray(cam.master_angle_deg(t), dtype=float),
+            "theta_ref": theta_ref,
+            "omega_ref": omega_ref,
+            "alpha_ref": alpha_ref,
+            "jerk_ref": jerk_ref,
+            "theta": theta,
+            "omega": omega,
+            "tracking_error": theta_ref - theta,
+            "omega_set": log[:, tr.L_WDAG].copy(),
+            "i_q_ref": log[:, tr.L_IQREF].copy(),
+            "i_d": log[:, tr.L_ID].copy(),
+            "i_q": log[:, tr.L_IQ].copy(),
+            "v_d": log[:, tr.L_VD].copy(),
+            "v_q": log[:, tr.L_VQ].copy(),
+            "tau_m": log[:, tr.L_TAU].copy(),
+            "tau_ref": np.asarray(tau_ref, dtype=float),
+            "v_dc": log[:, tr.L_VDC].copy(),
+            "p_el": log[:, tr.L_P_EL].copy(),
+            "p_inv": log[:, tr.L_P_INV].copy(),
+            "p_pmsm": log[:, tr.L_P_PMSM].copy(),
+            "p_mech": log[:, tr.L_P_MECH].copy(),
+            "p_cu": log[:, tr.L_P_CU].copy(),
+            "p_fe": log[:, tr.L_P_FE].copy(),
+            "p_dq": log[:, tr.L_P_DQ].copy(),
+            "p_li": log[:, tr.L_P_LI].copy(),
+            "p_cd": log[:, tr.L_P_CD].copy(),
+            "p_sw": log[:, tr.L_P_SW].copy(),
+            "p_d": log[:, tr.L_P_D].copy(),
+            "p_c": log[:, tr.L_P_C].copy(),
+            "p_f": mech[:n, 2].copy(),
+        }
+        s["p_scm"] = s["p_mech"] - s["p_f"]
+        s["p_el_window"] = _trailing_mean(s["p_el"], int(round(rig.controller.position_period / step)))
+        # stored energies at every step boundary (n + 1 values)
+        th_b = mech[:, 0].copy()
+        w_b = mech[:, 1].copy()
+        e_mech = np.asarray(kin.kinetic_energy(th_b, w_b, p) + kin.potential_energy(th_b, p)[0], dtype=float)
+        e_c = np.append(log[:, tr.L_E_C], state[tr.S_EC])
+        # magnetic energy at the end of the last step: start value + its step-mean power x step
+        e_dq = np.append(log[:, tr.L_E_DQ], log[-1, tr.L_E_DQ] + log[-1, tr.L_P_DQ] * step)
+        meta = {
+            "rig": rig.name,
+            "law": cam.describe(),
+            "fidelity": fidelity,
+            "cycles": cycles,
+            "cycle_time_s": cam.cycle_time,
+            "step_s": step,
+            "substeps": substeps,
+            "rows_per_cycle": rows,
+            "payload_kg": rig.payload_mass,
+            "voltage_limited_samples": int(state[tr.S_NVLIM]),
+            "current_limited_samples": int(state[tr.S_NILIM]),
+        }
+        per_cycle = []
+        for c in range(cycles):
+            sl = slice(c * rows, (c + 1) * rows)
+            per_cycle.append(_cycle_metrics(s, sl, step, e_c, e_dq, e_mech))
+        end = {"theta": float(th_b[-1]), "omega": float(w_b[-1]), "capacitor_energy_J": float(e_c[-1])}
+        return cls(s, meta, per_cycle, end)
+
+    # ------------------------------------------------------------------ reporting
+    def summary(self) -> dict:
+        """JSON-ready summary: first-cycle metrics, ``per_cycle`` list, run description."""
+        out = dict(self.per_cycle[0])
+        out.update(self.meta)
+        out["per_cycle"] = [dict(c, cycle=i) for i, c in enumerate(self.per_cycle)]
+        out["settled_cycle"] = dict(self.per_cycle[-1], cycle=len(self.per_cycle) - 1)
+        return out
+
+    def to_pandas(self):
+        """The series as a pandas DataFrame (needs pandas); column names carry units."""
+        import pandas as pd
+
+        return pd.DataFrame({f"{k} [{self.units[k]}]": v for k, v in self.series.items()})
+
+    def write_csv(self, path):
+        path = Path(path)
+        names = list(self.series)
+        header = ",".join(f"{k} [{self.units[k]}]" for k in names)
+        data = np.column_stack([self.series[k] for k in names])
+        np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.9g")
+
+    def save(self, out_dir):
+        """Write ``summary.json`` and ``timeseries.csv`` into ``out_dir``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n")
+        self.write_csv(out / "timeseries.csv")
+
+
+def _trailing_mean(x, window):
+    """Mean of ``x`` over the trailing ``window`` rows (fewer at the start)."""
+    window = max(int(window), 1)
+    c = np.cumsum(np.concatenate(([0.0], x)))
+    idx = np.arange(1, len(x) + 1)
+    lo = np.maximum(idx - window, 0)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def _cycle_metrics(s, sl, step, e_c, e_dq, e_mech):
+    start = sl.start
+    stop = sl.stop
+    energy = {k: float(np.sum(s[k][sl]) * step) for k in ("p_el", "p_inv", "p_pmsm", "p_mech", "p_cu", "p_fe",
+                                                            "p_dq", "p_li", "p_cd", "p_sw", "p_d", "p_c", "p_f")}
+    losses = {name: energy[key] for name, key in LOSS_KEYS.items()}
+    d_c = float(e_c[stop] - e_c[start])
+    d_dq = float(e_dq[stop] - e_dq[start])
+    d_mech = float(e_mech[stop] - e_mech[start])
+    grid = energy["p_el"]
+    stored = d_c + d_dq + d_mech
+    residual = grid - stored - sum(losses.values())
+    denom = max(abs(grid), 1e-12)
+    tau_ref = s["tau_ref"][sl]
+    return {
+        "grid_energy_J": grid,
+        "peak_grid_power_W": float(np.max(s["p_el_window"][sl])),
+        "torque_rms_cost_N2m2s": float(np.sum(tau_ref**2) * step),
+        "peak_reference_torque_Nm": float(np.max(np.abs(tau_ref))),
+        "peak_motor_torque_Nm": float(np.max(np.abs(s["tau_m"][sl]))),
+        "max_tracking_error_deg": float(np.degrees(np.max(np.abs(s["tracking_error"][sl])))),
+        "max_dc_bus_voltage_V": float(np.max(s["v_dc"][sl])),
+        "min_dc_bus_voltage_V": float(np.min(s["v_dc"][sl])),
+        "peak_q_current_A": float(np.max(np.abs(s["i_q"][sl]))),
+        "losses_J": losses,
+        "ledger_J": {
+            "grid": grid,
+            "capacitor_change": d_c,
+            "inductance_change": d_dq,
+            "mechanism_change": d_mech,
+            "losses_total": float(sum(losses.values())),
+            "residual": float(residual),
+        },
+        "ledger_residual_rel": float(abs(residual) / denom) if math.isfinite(residual) else float("nan"),
+        "mechanical_energy_J": {
+            "shaft": energy["p_mech"],
+            "into_motor": energy["p_pmsm"],
+            "into_inverter": energy["p_inv"],
+        },
+    }
