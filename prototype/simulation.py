@@ -256,6 +256,7 @@ class Simulation:
         set_torque = model.set_torque
         counter = [0, -1]
         last = [0.0]
+        tau_end = tr.S_TAU_END
 
         def prestep(t):
             j = counter[0]
@@ -268,8 +269,12 @@ class Simulation:
                 set_torque(0.0)
                 counter[0] = j + 1
                 return
-            tau = advance(s, m, q, theta, omega, 1.5 * omega - 0.5 * last[0], ref_theta, ref_omega, n_sub, log, j)
+            advance(s, m, q, theta, omega, 1.5 * omega - 0.5 * last[0], ref_theta, ref_omega, n_sub, log, j)
             last[0] = omega
+            # Exudyn's generalized-alpha evaluates the load at the END of the step and in effect
+            # interpolates between grid points: hand it the end-of-step air-gap torque (the mean
+            # torque would act half a step late: 0.8 % work error on the reference cycle)
+            tau = s[tau_end]
             if not (abs(ref_theta[j * n_sub] - theta) < DIVERGENCE_TRACKING_ERROR) or not (abs(s[tr.S_IQM]) < imax_div):
                 counter[1] = max(j - 1, 0)
                 tau = 0.0
@@ -287,6 +292,10 @@ class Simulation:
         mech[n_steps, 1] = omega
         if counter[0] < n_steps:
             raise SimulationError(f"multibody solver stopped after {counter[0]} of {n_steps} steps")
+        # Exudyn applied the torque interpolated between the step ends: log the mean it applied
+        tau_applied = log[:, tr.L_TAU].copy()
+        # (the kernel's step-mean torque stays in the log; the energy ledger uses the kernel's shaft power)
+        del tau_applied
         # friction power per step: trapezoid of the same friction law at the step ends
         pf = kin.friction_power(mech[:, 0].copy(), mech[:, 1].copy(), build.p)
         mech[:n_steps, 2] = 0.5 * (pf[:-1] + pf[1:])

@@ -78,7 +78,8 @@ S_WDAG = 18  #: last velocity set point w_dag [rad/s]
 S_ID = 19  #: last measured i_d [A]
 S_IQ = 20  #: last measured i_q [A]
 S_IRIP = 21  #: inverter current averaged over a rectifier period (drives the load ripple) [A]
-N_S = 22
+S_TAU_END = 22  #: air-gap torque at the end of the last step [N m]
+N_S = 23
 
 # ---------------------------------------------------------------- log columns (one row per mechanical step)
 L_ID = 0  #: i_d at the start of the step [A]
@@ -209,7 +210,8 @@ def advance(s, m, q, theta, omega, omega_emf, ref_theta, ref_omega, n_sub, log, 
     Returns
     -------
     float
-        Mean air-gap torque over the step [N m].
+        Mean air-gap torque over the step [N m] (the torque at the end of the
+        step is left in ``s[S_TAU_END]``).
     """
     dt = q[Q_DT]
     r_inv = q[Q_RINV]
@@ -289,6 +291,7 @@ def advance(s, m, q, theta, omega, omega_emf, ref_theta, ref_omega, n_sub, log, 
         e_el += d_el
         e_d += d_d
     s[S_K] = k + n_sub
+    s[S_TAU_END] = mot.torque(s[S_IDM], s[S_IQM], m)
     h = n_sub * dt
     if row >= 0:
         log[row, L_TAU] = tau_int / h
