@@ -112,7 +112,7 @@ class Result:
         theta_ref, omega_ref, alpha_ref, jerk_ref = (np.asarray(a, dtype=float) for a in cam.sample(t))
         theta = mech[:n, 0].copy()
         omega = mech[:n, 1].copy()
-        tau_ref = kin.inverse_dynamics_torque(theta_ref, omega_ref, alpha_ref, p)
+        tau_ref = kin.inverse_dynamics_series(theta_ref, omega_ref, alpha_ref, p)
         rows = n // cycles
         s = {
             "t": t,
@@ -153,7 +153,7 @@ class Result:
         # stored energies at every step boundary (n + 1 values)
         th_b = mech[:, 0].copy()
         w_b = mech[:, 1].copy()
-        e_mech = np.asarray(kin.kinetic_energy(th_b, w_b, p) + kin.potential_energy(th_b, p)[0], dtype=float)
+        e_mech = kin.mechanical_energy_series(th_b, w_b, p)
         e_c = np.append(log[:, tr.L_E_C], state[tr.S_EC])
         # magnetic energy at the end of the last step: start value + its step-mean power x step
         e_dq = np.append(log[:, tr.L_E_DQ], log[-1, tr.L_E_DQ] + log[-1, tr.L_P_DQ] * step)

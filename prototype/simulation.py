@@ -45,7 +45,8 @@ DIVERGENCE_TRACKING_ERROR = 1.0
 
 @njit(cache=True)
 def _mech_rates(theta, omega, tau, p):
-    return omega, kin.crank_acceleration(theta, omega, tau, p), kin.friction_power(theta, omega, p)
+    j, dj, dwp, tau_f, _ = kin.dynamics_terms(theta, omega, p)
+    return omega, (tau - 0.5 * dj * omega * omega - dwp - tau_f) / j, tau_f * omega
 
 
 @njit(cache=True)
@@ -158,10 +159,15 @@ class Simulation:
     def inertia_range(self, cam: Cam | None = None, n=9):
         """Range of ``J_red`` [kg m^2] visited by the cam's reference motion (n values)."""
         cam = cam or self.cam
+        key = (id(cam), self._build.p.tobytes(), n)
+        if getattr(self, "_inertia_key", None) == key:
+            return self._inertia_value
         t = np.linspace(0.0, cam.cycle_time, 2001)
         theta = cam.sample(t)[0]
         j, _ = kin.reduced_inertia(np.asarray(theta, dtype=float), self._build.p)
-        return np.linspace(float(j.min()), float(j.max()), n)
+        self._inertia_key, self._inertia_cam = key, cam  # keep cam alive so its id stays unique
+        self._inertia_value = np.linspace(float(j.min()), float(j.max()), n)
+        return self._inertia_value
 
     def stability(self, cam: Cam | None = None, build: _Build | None = None):
         """Spectral radius of each sampled loop over the ``J_red`` range; list of LoopStability."""
@@ -297,7 +303,7 @@ class Simulation:
         # (the kernel's step-mean torque stays in the log; the energy ledger uses the kernel's shaft power)
         del tau_applied
         # friction power per step: trapezoid of the same friction law at the step ends
-        pf = kin.friction_power(mech[:, 0].copy(), mech[:, 1].copy(), build.p)
+        pf = kin.friction_power_series(mech[:, 0].copy(), mech[:, 1].copy(), build.p)
         mech[:n_steps, 2] = 0.5 * (pf[:-1] + pf[1:])
         return counter[1]
 

@@ -23,6 +23,8 @@ v_zone``, so the multibody model and this reduced model use one friction law.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -256,3 +258,82 @@ def crank_acceleration(theta, omega, torque, p):
     j, dj = reduced_inertia(theta, p)
     _, dwp = potential_energy(theta, p)
     return (torque - 0.5 * dj * omega * omega - dwp - friction_torque(theta, omega, p)) / j
+
+
+@njit(cache=True)
+def inverse_dynamics_series(theta, omega, alpha, p):
+    """:func:`inverse_dynamics_torque` over 1-D arrays, as a compiled scalar loop [N m]."""
+    out = np.empty(theta.shape[0])
+    for i in range(theta.shape[0]):
+        j, dj, dwp, tau_f, _ = dynamics_terms(theta[i], omega[i], p)
+        out[i] = j * alpha[i] + 0.5 * dj * omega[i] * omega[i] + dwp + tau_f
+    return out
+
+
+@njit(cache=True)
+def mechanical_energy_series(theta, omega, p):
+    """Kinetic plus potential energy ``W_k + W_p`` over 1-D arrays, as a compiled scalar loop [J]."""
+    out = np.empty(theta.shape[0])
+    for i in range(theta.shape[0]):
+        j, _, _, _, wp = dynamics_terms(theta[i], omega[i], p)
+        out[i] = 0.5 * j * omega[i] * omega[i] + wp
+    return out
+
+
+@njit(cache=True)
+def friction_power_series(theta, omega, p):
+    """Friction power over 1-D arrays, as a compiled scalar loop [W]."""
+    out = np.empty(theta.shape[0])
+    for i in range(theta.shape[0]):
+        out[i] = dynamics_terms(theta[i], omega[i], p)[3] * omega[i]
+    return out
+
+
+@njit(cache=True)
+def dynamics_terms(theta, omega, p):
+    """``J_red``, ``dJ_red/dtheta``, ``dW_p/dtheta``, ``tau_f`` and ``W_p`` at one state, in one pass.
+
+    Same formulas as :func:`reduced_inertia`, :func:`potential_energy` and
+    :func:`friction_torque` with the trigonometry shared (the rod angle's sine
+    and cosine follow from E1 without inverse trigonometric functions); this is
+    what the compiled simulation loops call. Scalars only.
+    """
+    c = p[P_C]
+    r = p[P_R]
+    s = math.sin(theta)
+    co = math.cos(theta)
+    d = math.sqrt(r * r - c * c * s * s)
+    # slider (E1)
+    ys = c * co + d
+    dys = -c * s - c * c * s * co / d
+    ddys = -c * co - c * c * (co * co - s * s) / d - c**4 * s * s * co * co / d**3
+    # rod angle: sin(th_r) = -c s / r, cos(th_r) = d / r
+    sr = -c * s / r
+    cr = d / r
+    dthr = -c * co / d
+    ddthr = c * s / d - c**3 * s * co * co / d**3
+    # rod CoG G_r = P + R(th_r) g_r
+    gx = cr * p[P_XR] - sr * p[P_YR]
+    gy = sr * p[P_XR] + cr * p[P_YR]
+    px = -s * c
+    py = co * c
+    dpx = -co * c
+    dpy = -s * c
+    dxr = dpx - gy * dthr
+    dyr = dpy + gx * dthr
+    ddxr = -px - gx * dthr * dthr - gy * ddthr
+    ddyr = -py - gy * dthr * dthr + gx * ddthr
+    mr = p[P_MR]
+    j = p[P_JCO] + mr * (dxr * dxr + dyr * dyr) + p[P_JRG] * dthr * dthr + p[P_MS] * dys * dys
+    dj = 2.0 * (mr * (dxr * ddxr + dyr * ddyr) + p[P_JRG] * dthr * ddthr + p[P_MS] * dys * ddys)
+    # potential energy
+    yc = s * p[P_XC] + co * p[P_YC]
+    dyc = co * p[P_XC] - s * p[P_YC]
+    g = p[P_G]
+    wp = g * (p[P_MC] * yc + mr * (py + gy) + p[P_MS] * ys)
+    dwp = g * (p[P_MC] * dyc + mr * dyr + p[P_MS] * dys)
+    # friction (E7, regularised)
+    ydot = dys * omega
+    tau_f = (p[P_MUC] * min(max(omega / p[P_WZ], -1.0), 1.0) + p[P_VC] * omega
+             + (p[P_MUS] * min(max(ydot / p[P_VZ], -1.0), 1.0) + p[P_VS] * ydot) * dys)
+    return j, dj, dwp, tau_f, wp
