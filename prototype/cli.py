@@ -61,6 +61,7 @@ def build_parser():
     p = sub.add_parser("check", help="model check of a rig: mesh consistency and controller stability")
     p.add_argument("rig", nargs="?", default="paper")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--step-responses", metavar="DIR", help="also plot each loop's closed-loop step response into DIR")
 
     p = sub.add_parser("mesh", help="mass properties of a mesh file")
     p.add_argument("path")
@@ -155,6 +156,21 @@ def _cmd_check(args):
         if not ok:
             bad = next(l for l in loops if not l.stable)
             print(f"rig '{rig.name}' REJECTED: the {bad.loop} loop is unstable (spectral radius {bad.worst:.4f} > 1)")
+    if args.step_responses:
+        from . import plots
+        from .drivetrain.stability import step_response
+
+        b = sim._build
+        j_lo, j_hi = loops[0].inertias[0], loops[0].inertias[-1]
+        spec = {"current": (0.02, 1.0), "velocity": (0.03, 1.0), "position": (0.2, 0.01)}
+        responses = {
+            loop: [(j, *step_response(b.m, b.q, loop, j, sim.substeps, dur, amp), amp) for j in (j_lo, j_hi)]
+            for loop, (dur, amp) in spec.items()
+        }
+        out = Path(args.step_responses)
+        out.mkdir(parents=True, exist_ok=True)
+        plots.step_response_figure(responses, out / "step_responses.png", rig_name=rig.name)
+        print(f"wrote {out / 'step_responses.png'}")
     return 0 if ok else 1
 
 

@@ -85,3 +85,22 @@ def jred_figure(theta_deg, j_red, dj_red, path, rig_name=""):
     ax.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8)
     fig.savefig(path)
     plt.close(fig)
+
+
+def step_response_figure(responses, path, rig_name=""):
+    """Closed-loop step responses: ``responses[loop] = [(inertia, t, y, amplitude), ...]``."""
+    plt = _plt()
+    units = {"current": ("i_q / i_q*", "ms"), "velocity": ("w / w_dag", "ms"), "position": ("theta / theta*", "ms")}
+    fig, axes = plt.subplots(1, len(responses), figsize=(9.6, 3.0))
+    for ax, (loop, curves) in zip(np.atleast_1d(axes), responses.items()):
+        for inertia, t, y, amp in curves:
+            ax.plot(t * 1e3, y / amp, lw=0.9, label=f"J = {inertia * 1e3:.2f}e-3 kg m$^2$")
+        ax.axhline(1.0, color="0.5", lw=0.6, ls=":")
+        ax.set_title(f"{loop} loop", fontsize=9)
+        ax.set_xlabel("time [ms]")
+        ax.set_ylabel(units[loop][0])
+        ax.legend(fontsize=7)
+    fig.suptitle(f"closed-loop step responses of the sampled cascade{(' — rig ' + rig_name) if rig_name else ''}",
+                 fontsize=9)
+    fig.savefig(path)
+    plt.close(fig)

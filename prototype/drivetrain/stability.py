@@ -117,3 +117,50 @@ def check_loops(m, q, inertias, n_sub):
         rho = np.array([np.max(np.abs(np.linalg.eigvals(loop_matrix(m, q, loop, j, n_sub)))) for j in inertias])
         out.append(LoopStability(loop, inertias, rho))
     return out
+
+
+@njit(cache=True)
+def _step_loop(s, m, q, inertia, n_steps, n_sub, lock_speed, ref_theta, ref_omega, out):
+    dummy = np.zeros((1, tr.N_L))
+    h = n_sub * q[tr.Q_DT]
+    theta = 0.0
+    omega = 0.0
+    for j in range(n_steps):
+        tau = tr.advance(s, m, q, theta, omega, omega, ref_theta, ref_omega, n_sub, dummy, -1)
+        if not lock_speed:
+            theta = theta + omega * h + 0.5 * tau / inertia * h * h
+            omega = omega + tau / inertia * h
+        out[j, 0] = s[tr.S_IQ]
+        out[j, 1] = omega
+        out[j, 2] = theta
+
+
+def step_response(m, q, loop, inertia, n_sub, duration, amplitude):
+    """Closed-loop step response of one loop of the sampled cascade (linear, limits off).
+
+    ``current``: ``i_q*`` step of ``amplitude`` [A], rotor locked, returns ``i_q``;
+    ``velocity``: ``w_dag`` step [rad/s] with the current loop inside, returns ``w``;
+    ``position``: ``theta*`` step [rad] through the whole cascade, returns ``theta``.
+
+    Returns
+    -------
+    t, response : ndarray
+        Time at the end of each mechanical step [s] and the response there.
+    """
+    q = q.copy()
+    q[tr.Q_LIMITS] = 0.0
+    q[tr.Q_PLI] = 0.0
+    q[tr.Q_AFE] = 1.0
+    q[tr.Q_MODE] = {"current": 2, "velocity": 1, "position": 0}[loop]
+    q[tr.Q_IQFIX] = amplitude if loop == "current" else 0.0
+    q[tr.Q_WDFIX] = amplitude if loop == "velocity" else 0.0
+    h = n_sub * q[tr.Q_DT]
+    n_steps = int(round(duration / h))
+    n_k = n_steps * n_sub + 1
+    ref_theta = np.full(n_k, amplitude if loop == "position" else 0.0)
+    ref_omega = np.zeros(n_k)
+    out = np.zeros((n_steps, 3))
+    s = tr.default_state(q[tr.Q_CAP], q[tr.Q_VUP])
+    _step_loop(s, m, q, inertia, n_steps, n_sub, loop == "current", ref_theta, ref_omega, out)
+    col = {"current": 0, "velocity": 1, "position": 2}[loop]
+    return (np.arange(n_steps) + 1) * h, out[:, col].copy()

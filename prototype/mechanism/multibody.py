@@ -67,12 +67,13 @@ not a zero-order hold). Consequences, measured on the reference rise
 (0 -> 100 deg Poly5 in 0.12 s, E8 torque fed open loop, step 62.5 us):
 
 * torque evaluated at ``t_k+1``: crank angle error 1.8e-6 rad (second order);
-  work of the motor ``trapz(torque * omega)`` equals the change of kinetic +
-  potential energy plus the friction work to 2e-7 relative;
+  work of the motor ``trapz(torque * omega)`` over the returned samples equals
+  the change of kinetic + potential energy plus the friction work to 5e-9 of
+  the motor work (2e-6 when lowering the slider, where it is small);
 * torque evaluated at the step mid-point ``t_k + step/2`` (e.g. a step mean):
-  the torque acts about half a step late; angle error 8.5e-4 rad and an O(step)
-  error of 1.7e-3 relative if the work is taken as ``sum torque_k
-  (theta_k+1 - theta_k)``.
+  the torque acts about half a step late; angle error 8.5e-4 rad (first
+  order), and the zero-order-hold work ``sum torque_k (theta_k+1 - theta_k)``
+  misses the energy balance by 0.3 % to 1.8 %.
 
 So a coupled drive train should pass the torque at the END of the step (for a
 sampled drive with a zero-order-hold current, its end-of-step air-gap torque).
@@ -98,7 +99,8 @@ rejected: its constraint force rings at the start of a motion with non-zero
 initial jerk (1.3e-3 of the peak torque at 62.5 us, proportional to the step)
 and its speed errors (4e-5 rad/s) are amplified by the steep friction
 regularisation into torque errors of 5e-3 N m; the velocity-level version
-agrees with (E8) to 3e-5 of the peak torque. Exudyn ignores the time
+agrees with (E8) to 3e-5 of the peak torque. Held at rest its force carries a
+bounded step-to-step alternation of 3e-7 relative. Exudyn ignores the time
 dependence of the offset in the initial accelerations, so the prescribed
 motion must start with zero acceleration (point-to-point laws do).
 
