@@ -42,7 +42,7 @@ Conventions
   reported ``torque`` is the torque the motor must apply for the prescribed
   motion, i.e. the same quantity as (E8)
   :func:`~prototype.mechanism.kinematics.inverse_dynamics_torque`.
-* ``bearing_force`` [N], shape ``(n, 2)``: the force the ground (crank bearing)
+* ``bearing_force`` [N], shape ``(n + 1, 2)``: the force the ground (crank bearing)
   exerts ON the crank, in global ``(x, y)``. At rest it holds up the whole
   linkage: ``bearing_force[:, 1] = (m_c + m_r + m_s) g`` (the frictionless
   guide only pushes horizontally). The force on the bearing is its negative.
@@ -109,7 +109,9 @@ functions are rebuilt without ``SystemContainer.Reset()``; build one
 :class:`MultibodyModel`, call :meth:`~MultibodyModel.reset` between runs and
 :meth:`~MultibodyModel.close` (or use it as a context manager) at the end.
 Two runs from the same :meth:`~MultibodyModel.reset` are bit-identical.
-Nothing is written to files.
+A run without a preceding reset continues from the final state of the last
+one (times in its result count from 0 again; generalized-alpha restarts with
+freshly computed accelerations). Nothing is written to files.
 """
 from __future__ import annotations
 
@@ -134,8 +136,6 @@ DEFAULT_RELATIVE_TOLERANCE = 1e-6
 DEFAULT_ABSOLUTE_TOLERANCE = 1e-10
 """Newton absolute tolerance (Exudyn's residual norm units) [-]."""
 
-_COORD = exu.OutputVariableType.Coordinates
-_COORD_T = exu.OutputVariableType.Coordinates_t
 _FORCE = exu.OutputVariableType.Force
 
 # Layout of the ODE2 coordinate vector is read from Exudyn after assembly; the
@@ -287,7 +287,6 @@ class MultibodyModel:
         self._get_q = sd.GetODE2Coordinates
         self._get_v = sd.GetODE2Coordinates_t
         self._get_ae = sd.GetAECoordinates
-        self._get_node_output = mbs.GetNodeOutput
         self._set_load = mbs.SetLoadParameter
         self._set_object = mbs.SetObjectParameter
 
@@ -396,12 +395,10 @@ class MultibodyModel:
             j_cog = j_ref - mass * (com[0] ** 2 + com[1] ** 2)
             kinetic += 0.5 * mass * (vx * vx + vy * vy) + 0.5 * j_cog * w * w
             potential += mass * p[kin.P_G] * (q[idx[1]] + gy)
-        sx, sy = q[self._i_slider[0]], q[self._i_slider[1]]
         svx, svy = v[self._i_slider[0]], v[self._i_slider[1]]
         kinetic += 0.5 * p[kin.P_MS] * (svx * svx + svy * svy)
-        potential += p[kin.P_MS] * p[kin.P_G] * sy
-        del sx
-        return kinetic, potential
+        potential += p[kin.P_MS] * p[kin.P_G] * q[self._i_slider[1]]
+        return float(kinetic), float(potential)
 
     # ------------------------------------------------------------------ reset
     def consistent_coordinates(self, theta0: float, omega0: float = 0.0):
@@ -527,6 +524,16 @@ class MultibodyModel:
         th0, w0, _ = motion(0.0)
         self.reset(float(th0), float(w0))
         return self._run(t_end, step, None, record, inverse=motion)
+
+    def solver_statistics(self) -> dict:
+        """Counters of the last run: steps, Newton iterations, Jacobian evaluations."""
+        it = self._solver.it
+        return {
+            "steps": int(it.numberOfSteps),
+            "newton_iterations": int(it.newtonStepsCount),
+            "jacobians": int(it.newtonJacobiCount),
+            "discontinuous_iterations": int(it.discontinuousIterationsCount),
+        }
 
     # ---------------------------------------------------------------- internal
     def _check_open(self) -> None:
