@@ -56,6 +56,8 @@ def build_parser():
     p.add_argument("--step", type=float, default=125e-6, help="mechanical step [s] (default 125e-6)")
     p.add_argument("--substeps", type=_positive_int, default=2, help="electrical sub-steps per step (default 2)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-stability-check", action="store_true",
+                   help="simulate even if the linearised cascade check fails (it ignores friction damping)")
     p.add_argument("--out", required=True, metavar="DIR")
 
     p = sub.add_parser("check", help="model check of a rig: mesh consistency and controller stability")
@@ -94,7 +96,8 @@ def _cmd_simulate(args):
         rig = rig.with_payload(args.payload)
     cam = cam_from_rig(rig) if args.law == "poly5" else Cam.load(args.law)
     out = Path(args.out)
-    sim = Simulation(rig, cam, fidelity=args.fidelity, step=args.step, substeps=args.substeps)
+    sim = Simulation(rig, cam, fidelity=args.fidelity, step=args.step, substeps=args.substeps,
+                     check_stability=not args.no_stability_check)
     print(f"simulating {args.cycles} cycle(s) of {cam.cycle_time:g} s on rig '{rig.name}' ({args.fidelity}) ...",
           file=sys.stderr)
     result = sim.run(cycles=args.cycles)
