@@ -98,10 +98,14 @@ def _cmd_simulate(args):
     out = Path(args.out)
     sim = Simulation(rig, cam, fidelity=args.fidelity, step=args.step, substeps=args.substeps,
                      check_stability=not args.no_stability_check)
-    print(f"simulating {args.cycles} cycle(s) of {cam.cycle_time:g} s on rig '{rig.name}' ({args.fidelity}) ...",
-          file=sys.stderr)
-    result = sim.run(cycles=args.cycles)
-    sim.close()
+    try:
+        if not args.no_stability_check:
+            sim.assert_stable()
+        print(f"simulating {args.cycles} cycle(s) of {cam.cycle_time:g} s on rig '{rig.name}' ({args.fidelity}) ...",
+              file=sys.stderr)
+        result = sim.run(cycles=args.cycles)
+    finally:
+        sim.close()
     out.mkdir(parents=True, exist_ok=True)
     result.save(out)
     if not args.no_figures:

@@ -178,6 +178,10 @@ class Simulation:
             self._stability_cache[key] = stab.check_loops(b.m, b.q, inertias, self.substeps)
         return self._stability_cache[key]
 
+    def assert_stable(self, cam: Cam | None = None):
+        """Raise :class:`ControllerUnstableError` if the sampled cascade is unstable for this rig."""
+        self._assert_stable(cam or self.cam, self._build)
+
     def _assert_stable(self, cam, build):
         for loop in self.stability(cam, build):
             if not loop.stable:

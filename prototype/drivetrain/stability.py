@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from . import motor as mot
 from . import train as tr
 
 LOOPS = ("current", "velocity", "position")
@@ -130,7 +131,7 @@ def _step_loop(s, m, q, inertia, n_steps, n_sub, lock_speed, ref_theta, ref_omeg
         if not lock_speed:
             theta = theta + omega * h + 0.5 * tau / inertia * h * h
             omega = omega + tau / inertia * h
-        out[j, 0] = s[tr.S_IQ]
+        out[j, 0] = mot.terminal_currents(s[tr.S_IDM], s[tr.S_IQM], s[tr.S_VD], s[tr.S_VQ], m)[1]
         out[j, 1] = omega
         out[j, 2] = theta
 
