@@ -7,6 +7,33 @@ The public API, a handful of names::
     result = sim.run(cycles=2)
     result.summary()["grid_energy_J"]
 """
+import hashlib as _hashlib
+import os as _os
+import sys as _sys
+from pathlib import Path as _Path
+
+
+def _numba_cache_dir():
+    """A numba cache folder keyed by the package sources.
+
+    numba's on-disk cache (``cache=True``) is not invalidated when a compiled
+    function's callee in another module changes, so a stale kernel could
+    survive an update. Keying the folder by a hash of every source file of the
+    package makes each version compile its own kernels once.
+    """
+    digest = _hashlib.sha1()
+    for path in sorted(_Path(__file__).parent.rglob("*.py")):
+        digest.update(path.read_bytes())
+    base = _Path(_os.environ.get("XDG_CACHE_HOME", _Path.home() / ".cache"))
+    return str(base / "prototype-numba" / digest.hexdigest()[:16])
+
+
+if "numba" not in _sys.modules and "NUMBA_CACHE_DIR" not in _os.environ:
+    try:
+        _os.environ["NUMBA_CACHE_DIR"] = _numba_cache_dir()
+    except OSError:  # pragma: no cover - unreadable sources or no home: numba's default cache
+        pass
+
 from .errors import PrototypeError
 from .rig import Rig, load_rig
 
