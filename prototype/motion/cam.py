@@ -42,6 +42,7 @@ from prototype.motion.laws import (
     Dwell,
     Law,
     Poly5,
+    _finite_float,
     law_from_dict,
     spline_degree,
 )
@@ -73,17 +74,8 @@ MASTER_TOLERANCE_DEG = 1e-9
 DURATION_RTOL = 1e-9
 
 
-def _finite(value: Any, name: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise LawError(f"{name}={value!r} is not a number; a finite real number is required")
-    value = float(value)
-    if not math.isfinite(value):
-        raise LawError(f"{name}={value!r} is not finite; a finite real number is required")
-    return value
-
-
 def _positive_rpm(value: Any) -> float:
-    value = _finite(value, "master_speed_rpm")
+    value = _finite_float(value, "master_speed_rpm")
     if value <= 0.0:
         raise LawError(f"master_speed_rpm={value!r}: the master speed must be > 0 rpm")
     return value
@@ -104,8 +96,8 @@ def master_interval_duration(master_start_deg: float, master_end_deg: float, mas
     float
         Duration [s] = ``(end - start) / (6 * rpm)``.
     """
-    start = _finite(master_start_deg, "master_start_deg")
-    end = _finite(master_end_deg, "master_end_deg")
+    start = _finite_float(master_start_deg, "master_start_deg")
+    end = _finite_float(master_end_deg, "master_end_deg")
     rpm = _positive_rpm(master_speed_rpm)
     if end <= start:
         raise LawError(f"master interval {start!r}..{end!r} deg: the end must be greater than the start")
@@ -142,8 +134,8 @@ class CamSegment:
     free: bool = False
 
     def __post_init__(self) -> None:
-        start = _finite(self.master_start_deg, "master_start_deg")
-        end = _finite(self.master_end_deg, "master_end_deg")
+        start = _finite_float(self.master_start_deg, "master_start_deg")
+        end = _finite_float(self.master_end_deg, "master_end_deg")
         if end <= start:
             raise LawError(f"cam segment master {start!r}..{end!r} deg: the end must be greater than the start")
         if not isinstance(self.law, Law):
@@ -636,10 +628,10 @@ def reference_cycle(rise_deg: float = 100.0, master_speed_rpm: float = 500.0, ri
     dwell_master_deg : float
         Master interval of the dwell [deg], >= 0 (0: no dwell segment).
     """
-    rise = math.radians(_finite(rise_deg, "rise_deg"))
-    r1 = _finite(rise_master_deg, "rise_master_deg")
-    dw = _finite(dwell_master_deg, "dwell_master_deg")
-    r2 = _finite(return_master_deg, "return_master_deg")
+    rise = math.radians(_finite_float(rise_deg, "rise_deg"))
+    r1 = _finite_float(rise_master_deg, "rise_master_deg")
+    dw = _finite_float(dwell_master_deg, "dwell_master_deg")
+    r2 = _finite_float(return_master_deg, "return_master_deg")
     for name, value in (("rise_master_deg", r1), ("return_master_deg", r2)):
         if value <= 0.0:
             raise LawError(f"{name}={value!r} deg: must be > 0 deg")
@@ -911,7 +903,7 @@ def _export(cam: Cam, path: Any, kind: str, n_points: Any, max_points: Any, tole
         n_points = _check_count(n_points, "n_points", 2)
         if n_points > max_points:
             raise LawError(f"n_points={n_points} exceeds max_points={max_points}")
-    tolerance_deg = _finite(tolerance_deg, "tolerance_deg")
+    tolerance_deg = _finite_float(tolerance_deg, "tolerance_deg")
     if tolerance_deg < _MIN_TOLERANCE_DEG:
         raise LawError(
             f"tolerance_deg={tolerance_deg!r}: must be >= {_MIN_TOLERANCE_DEG:g} deg "

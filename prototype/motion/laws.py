@@ -202,31 +202,10 @@ class Law:
 # Poly5 and Dwell
 # ---------------------------------------------------------------------------
 
-class Poly5(Law):
-    """Fifth-order polynomial PTP law with zero end velocity and acceleration.
+class _PointToPoint(Law):
+    """A law from ``q0`` to ``qn`` over ``duration``, stored as ``_q0``, ``_qn``, ``_duration``."""
 
-    ``q(t) = q0 + h (10 s^3 - 15 s^4 + 6 s^5)`` with ``h = qn - q0`` and
-    ``s = t / T``. Peak velocity ``15/8 h/T`` at ``s = 1/2``, peak acceleration
-    ``10/sqrt(3) h/T^2`` at ``s = (3 -/+ sqrt(3))/6``, jerk ``60 h/T^3`` at both
-    ends.
-
-    Parameters
-    ----------
-    q0 : float
-        Start position [rad].
-    qn : float
-        End position [rad].
-    duration : float
-        Segment duration T [s], > 0.
-    """
-
-    __slots__ = ("_q0", "_qn", "_duration")
-    type_name = "poly5"
-
-    def __init__(self, q0: float, qn: float, duration: float) -> None:
-        self._set("_q0", _finite_float(q0, "q0"))
-        self._set("_qn", _finite_float(qn, "qn"))
-        self._set("_duration", _positive_duration(duration))
+    __slots__ = ()
 
     @property
     def duration(self) -> float:
@@ -252,6 +231,33 @@ class Poly5(Law):
     def qn(self) -> float:
         """End position [rad]."""
         return self._qn
+
+
+class Poly5(_PointToPoint):
+    """Fifth-order polynomial PTP law with zero end velocity and acceleration.
+
+    ``q(t) = q0 + h (10 s^3 - 15 s^4 + 6 s^5)`` with ``h = qn - q0`` and
+    ``s = t / T``. Peak velocity ``15/8 h/T`` at ``s = 1/2``, peak acceleration
+    ``10/sqrt(3) h/T^2`` at ``s = (3 -/+ sqrt(3))/6``, jerk ``60 h/T^3`` at both
+    ends.
+
+    Parameters
+    ----------
+    q0 : float
+        Start position [rad].
+    qn : float
+        End position [rad].
+    duration : float
+        Segment duration T [s], > 0.
+    """
+
+    __slots__ = ("_q0", "_qn", "_duration")
+    type_name = "poly5"
+
+    def __init__(self, q0: float, qn: float, duration: float) -> None:
+        self._set("_q0", _finite_float(q0, "q0"))
+        self._set("_qn", _finite_float(qn, "qn"))
+        self._set("_duration", _positive_duration(duration))
 
     def evaluate(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Position [rad], velocity [rad/s], acceleration [rad/s^2], jerk [rad/s^3] at ``t`` [s].
@@ -391,7 +397,7 @@ def _coefficient_map(n: int, degree: int) -> np.ndarray:
     return M
 
 
-class BreakpointSpline(Law):
+class BreakpointSpline(_PointToPoint):
     """Cubic (C2) or quintic (C4) spline PTP law on ``n`` equal subintervals.
 
     Breakpoints ``xi_i = i T / n`` (``i = 0..n``) with values ``q_i``;
@@ -495,31 +501,6 @@ class BreakpointSpline(Law):
         return BreakpointSpline(self._q0, self._qn, self._duration, self._n, self._degree, q_red)
 
     # -- attributes ----------------------------------------------------------
-
-    @property
-    def duration(self) -> float:
-        """Segment duration T [s]."""
-        return self._duration
-
-    @property
-    def q_start(self) -> float:
-        """Start position q0 [rad]."""
-        return self._q0
-
-    @property
-    def q_end(self) -> float:
-        """End position qn [rad]."""
-        return self._qn
-
-    @property
-    def q0(self) -> float:
-        """Start position [rad]."""
-        return self._q0
-
-    @property
-    def qn(self) -> float:
-        """End position [rad]."""
-        return self._qn
 
     @property
     def n(self) -> int:
