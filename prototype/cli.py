@@ -1,8 +1,9 @@
 """``prototype <command>``: a thin command-line layer over the API.
 
-Commands: ``simulate``, ``check``, ``mesh``, ``rig``, ``jred``. Bad input
-prints one line ``prototype: error: ...`` on stderr and exits with status 2;
-a failed check exits with status 1.
+Commands: ``simulate``, ``check``, ``mesh``, ``rig``, ``jred``, ``optimize``.
+Bad input prints one line ``prototype: error: ...`` on stderr and exits with
+status 2; a failed check, or an optimisation that did not succeed (reported
+with its best feasible point), exits with status 1.
 """
 from __future__ import annotations
 
@@ -80,6 +81,33 @@ def build_parser():
     p = sub.add_parser("jred", help="J_red and dJ_red/dtheta over the crank angle (CSV + figure)")
     _add_rig(p)
     p.add_argument("--out", required=True, metavar="DIR")
+
+    p = sub.add_parser("study", help="run a study script of studies/ (tables, CSV, figures)")
+    p.add_argument("name", choices=STUDIES + ("all",))
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--quick", action="store_true", help="small version (for tests and a first look)")
+    p.add_argument("--workers", type=_positive_int, default=None, help="worker processes for studies that batch")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler for studies that batch")
+
+    p = sub.add_parser("optimize", help="SQP-optimise the free cam segments for a cost; verify on multibody")
+    _add_rig(p)
+    p.add_argument("--cost", default="energy", help="energy (default), peak_power, torque_rms or torque_peak")
+    p.add_argument("--spline", default="cubic", help="cubic (default) or quintic breakpoint splines")
+    p.add_argument("--breakpoints", type=int, default=10, metavar="N", help="subintervals per free segment, > 3 (default 10)")
+    p.add_argument("--fidelity", choices=("multibody", "reduced"), default="reduced",
+                   help="fidelity of the optimisation (default reduced); polish and verification use multibody")
+    p.add_argument("--starts", type=_positive_int, default=1, metavar="K", help="SLSQP starts: Poly5 + K-1 perturbed (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the multi-start perturbations (default 0)")
+    p.add_argument("--max-iterations", type=_positive_int, default=100, help="SLSQP iterations per start (default 100)")
+    p.add_argument("--polish-iterations", type=int, default=3, help="SLSQP iterations of the multibody polish (default 3)")
+    p.add_argument("--max-tracking-error-deg", type=float, default=None, metavar="DEG", help="eps_max [deg] (default: rig, 0.5)")
+    p.add_argument("--max-torque", type=float, default=None, metavar="NM", help="tau_max [N m] (default: peak |tau_m| of Poly5)")
+    p.add_argument("--max-speed", type=float, default=None, metavar="RAD_S", help="w_max [rad/s] (default: 3 x Poly5 peak)")
+    p.add_argument("--max-acceleration", type=float, default=None, metavar="RAD_S2", help="alpha_max [rad/s^2] (default: 3 x Poly5 peak)")
+    p.add_argument("--max-jerk", type=float, default=None, metavar="RAD_S3", help="jerk_max [rad/s^3] (default: 3 x Poly5 peak)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--out", default="out/optimize", metavar="DIR", help="output folder (default out/optimize)")
     return parser
 
 
@@ -223,18 +251,117 @@ def load_study(name):
     return mod
 
 
+#: the studies of studies/, in the order `prototype study all` runs them
+STUDIES = ("jred", "payload", "breakpoints", "costs", "losses", "robustness")
+
+
+def _cmd_study(args):
+    import inspect
+    import time
+
+    names = STUDIES if args.name == "all" else (args.name,)
+    out = Path(args.out)
+    done = []
+    t_all = time.perf_counter()
+    for name in names:
+        mod = load_study(name)
+        kwargs = {}
+        params = inspect.signature(mod.main).parameters
+        if "workers" in params:
+            kwargs["workers"] = args.workers
+        if "scheduler" in params:
+            kwargs["scheduler"] = args.scheduler
+        t0 = time.perf_counter()
+        print(f"study {name} ...", file=sys.stderr)
+        target = out / name if args.name == "all" else out
+        mod.main(target, quick=args.quick, **kwargs)
+        done.append((name, target, time.perf_counter() - t0))
+        print(f"study {name}: done in {done[-1][2]:.1f} s -> {target}", file=sys.stderr)
+    if args.name == "all":
+        lines = ["# Studies", "", f"Wall time of all studies: {time.perf_counter() - t_all:.1f} s"
+                 f"{' (quick mode)' if args.quick else ''}.", ""]
+        for name, target, wall in done:
+            lines.append(f"## {name} ({wall:.1f} s)")
+            lines.append("")
+            for f in sorted(target.iterdir()):
+                if f.suffix in (".md", ".csv", ".png"):
+                    rel = f.relative_to(out)
+                    lines.append(f"- [{rel}]({rel})" if f.suffix != ".png" else f"- ![{rel}]({rel})")
+            lines.append("")
+        (out / "index.md").write_text("\n".join(lines))
+        print(f"wrote {out / 'index.md'}")
+    return 0
+
+
 def _cmd_jred(args):
     load_study("jred").main(args.out, rig=args.rig)
     print(f"wrote {Path(args.out) / 'jred.csv'} and {Path(args.out) / 'jred.png'}")
     return 0
 
 
+def _json_default(value):
+    import numpy as np
+
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def _cmd_optimize(args):
+    from .motion.cam import export_point_table, export_xyva_table
+    from .optimize import optimize, summary_dict
+
+    limits = {
+        "tracking_error_deg": args.max_tracking_error_deg,
+        "torque": args.max_torque,
+        "speed": args.max_speed,
+        "acceleration": args.max_acceleration,
+        "jerk": args.max_jerk,
+    }
+    res = optimize(
+        args.rig, cost=args.cost, spline=args.spline, breakpoints=args.breakpoints, fidelity=args.fidelity,
+        starts=args.starts, limits={k: v for k, v in limits.items() if v is not None}, verify=True,
+        progress=not args.quiet, seed=args.seed, max_iterations=args.max_iterations,
+        polish_iterations=args.polish_iterations,
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summary_dict(res)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+    (out / "history.json").write_text(json.dumps(res.history, default=_json_default) + "\n")
+    res.cam.save(out / "law.json")
+    export_point_table(res.cam, out / "cam_points.csv")
+    export_xyva_table(res.cam, out / "cam_xyva.csv")
+    if not args.no_figures and res.optimal_result is not None:
+        from . import plots
+
+        plots.optimize_figures(res.initial_cam, res.cam, res.initial_result, res.optimal_result, out)
+    c0 = res.initial["per_cycle"][res.cycle]
+    c1 = res.optimal["per_cycle"][res.cycle] if res.optimal else None
+    print(f"cost {res.cost} ({res.spline}, n = {res.breakpoints}, {res.fidelity}, start {res.start + 1} of "
+          f"{len(res.starts)} won): {'success' if res.success else 'FAILED'}: {res.message}")
+    if c1 is not None:
+        rel = summary["relative_change"]
+        print(f"  on {res.verified_on}: grid energy {c0['grid_energy_J']:.3f} -> {c1['grid_energy_J']:.3f} J "
+              f"({100 * rel['grid_energy_J']:+.1f} %), peak grid power {c0['peak_grid_power_W']:.1f} -> "
+              f"{c1['peak_grid_power_W']:.1f} W ({100 * rel['peak_grid_power_W']:+.1f} %)")
+    print(f"  {res.nit} iterations, {res.nfev} evaluations, {res.wall_time_s:.1f} s; active constraints: "
+          + (", ".join(sorted({a['constraint'] for a in res.active_constraints})) or "none"))
+    print(f"wrote {out / 'summary.json'}, law.json, cam_points.csv, cam_xyva.csv, history.json"
+          + ("" if args.no_figures else " and figures"))
+    return 0 if res.success else 1
+
+
 _COMMANDS = {
+    "study": _cmd_study,
     "simulate": _cmd_simulate,
     "check": _cmd_check,
     "mesh": _cmd_mesh,
     "rig": _cmd_rig,
     "jred": _cmd_jred,
+    "optimize": _cmd_optimize,
 }
 
 

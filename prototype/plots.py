@@ -104,3 +104,72 @@ def step_response_figure(responses, path, rig_name=""):
                  fontsize=9)
     fig.savefig(path)
     plt.close(fig)
+
+
+def compare_runs_figure(runs, key, scale, ylabel, path, title=""):
+    """One signal of several runs over time: ``runs[label] = Result``."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 3.0))
+    for label, r in runs.items():
+        ax.plot(r["t"], r[key] * scale, lw=0.9, label=label)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def optimize_figures(initial_cam, optimal_cam, initial_result, optimal_result, out_dir):
+    """Figures of an optimisation: the initial and optimal laws, and their grid power.
+
+    Writes into ``out_dir``:
+
+    * ``optimize_law.png``: crank position [deg] and jerk [deg/s^3] of both
+      cams over one cycle (reference motion, densely sampled);
+    * ``optimize_grid_power.png``: grid power ``P_el`` [W] of both runs over
+      the cycle(s) simulated (and its ``T_p`` window average, the peak metric).
+
+    Parameters
+    ----------
+    initial_cam, optimal_cam : prototype.motion.cam.Cam
+    initial_result, optimal_result : prototype.result.Result
+    out_dir : str or Path
+    """
+    plt = _plt()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    T = initial_cam.cycle_time
+    t = np.linspace(0.0, T, 4001)
+    bounds = initial_cam.segment_times()[1:-1]
+    fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True)
+    for cam, label, color, ls in ((initial_cam, "initial (Poly5)", "0.45", "--"), (optimal_cam, "optimal", "C0", "-")):
+        q, _, _, j = cam.sample(t)
+        axes[0].plot(t, np.degrees(q), color=color, ls=ls, lw=1.0, label=label)
+        axes[1].plot(t, np.degrees(j), color=color, ls=ls, lw=0.9, label=label)
+    for ax in axes:
+        for b in bounds:
+            ax.axvline(b, color="0.6", lw=0.6, ls=":")
+    axes[0].set_ylabel(r"crank angle $\theta^*$ [deg]")
+    axes[1].set_ylabel(r"jerk [deg/s$^3$]")
+    axes[1].set_xlabel("time [s]")
+    axes[0].legend(fontsize=8, loc="best")
+    axes[0].set_title(f"motion law — {optimal_result.meta['rig']}", fontsize=9)
+    fig.savefig(out / "optimize_law.png")
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.2))
+    for r, label, color in ((initial_result, "initial (Poly5)", "0.45"), (optimal_result, "optimal", "C0")):
+        e = r.per_cycle[0]["grid_energy_J"]
+        pk = r.per_cycle[0]["peak_grid_power_W"]
+        ax.plot(r["t"], r["p_el"], color=color, lw=0.6, alpha=0.6)
+        ax.plot(r["t"], r["p_el_window"], color=color, lw=1.0,
+                label=f"{label}: {e:.2f} J, peak {pk:.0f} W")
+    _cycle_marks(ax, optimal_result)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(r"grid power $P_{el}$ [W]")
+    ax.set_title(f"grid power ({optimal_result.meta['fidelity']}; thin: raw, thick: $T_p$ average)", fontsize=9)
+    ax.legend(fontsize=8, loc="best")
+    fig.savefig(out / "optimize_grid_power.png")
+    plt.close(fig)

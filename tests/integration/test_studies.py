@@ -1,0 +1,29 @@
+"""Every study script runs in quick mode through `prototype study` and writes its table, CSV and figures."""
+from pathlib import Path
+
+import pytest
+
+from prototype.cli import STUDIES, main as cli_main
+
+ROOT = Path(__file__).resolve().parents[2]
+PRESENT = [s for s in STUDIES if (ROOT / "studies" / f"{s}.py").exists()]
+
+
+@pytest.mark.parametrize("name", PRESENT)
+def test_study_quick(name, tmp_path):
+    assert cli_main(["study", name, "--quick", "--out", str(tmp_path)]) == 0
+    files = {p.suffix for p in tmp_path.iterdir()}
+    assert ".csv" in files and ".png" in files
+
+
+def test_payload_study_physics(tmp_path):
+    from importlib import util
+
+    spec = util.spec_from_file_location("payload_study", ROOT / "studies" / "payload.py")
+    mod = util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rows = mod.main(tmp_path, quick=True)["table"]
+    (m0, ipk0, irms0, e0, E0, P0), (m1, ipk1, irms1, e1, E1, P1) = rows
+    # a heavier slider needs more current, more energy and follows less closely
+    assert m1 > m0 and ipk1 > ipk0 and irms1 > irms0 and E1 > E0 and P1 > P0 and e1 > e0
+    assert (tmp_path / "payload.md").read_text().count("|") > 10
