@@ -98,6 +98,7 @@ def build_parser():
                    help="fidelity of the optimisation (default reduced); polish and verification use multibody")
     p.add_argument("--starts", type=_positive_int, default=1, metavar="K", help="SLSQP starts: Poly5 + K-1 perturbed (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the multi-start perturbations (default 0)")
+    p.add_argument("--cycle", type=int, default=0, help="cycle the cost is evaluated on (default 0: the first from rest)")
     p.add_argument("--max-iterations", type=_positive_int, default=100, help="SLSQP iterations per start (default 100)")
     p.add_argument("--polish-iterations", type=int, default=3, help="SLSQP iterations of the multibody polish (default 3)")
     p.add_argument("--max-tracking-error-deg", type=float, default=None, metavar="DEG", help="eps_max [deg] (default: rig, 0.5)")
@@ -108,6 +109,19 @@ def build_parser():
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--out", default="out/optimize", metavar="DIR", help="output folder (default out/optimize)")
+
+    p = sub.add_parser("batch", help="run the cases of a batch file (local processes or Dask) into a resumable store")
+    p.add_argument("batch_file", metavar="BATCH.toml", help="batch file (see README, 'Batch runs')")
+    p.add_argument("--store", required=True, metavar="PATH.db", help="case store (SQLite; created if missing)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: one per core; 0: in this process); local Dask workers with --dask-local")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on the Dask cluster of this scheduler (tcp://host:8786)")
+    g.add_argument("--dask-local", action="store_true", help="run on a local Dask cluster")
+    p.add_argument("--export", default=None, metavar="CSV", help="write the batch's cases to this CSV (or .parquet) file")
+    p.add_argument("--retry-failed", action="store_true", help="run the cases recorded as failed again")
+    p.add_argument("--timeseries", action="store_true", help="also store every case's time series")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return parser
 
 
@@ -299,14 +313,21 @@ def _cmd_jred(args):
     return 0
 
 
-def _json_default(value):
+def _json_ready(value):
+    """Plain JSON: numpy scalars and arrays as Python values, NaN and infinities as null."""
+    import math
+
     import numpy as np
 
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_json_ready(v) for v in value]
     if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _cmd_optimize(args):
@@ -323,14 +344,14 @@ def _cmd_optimize(args):
     res = optimize(
         args.rig, cost=args.cost, spline=args.spline, breakpoints=args.breakpoints, fidelity=args.fidelity,
         starts=args.starts, limits={k: v for k, v in limits.items() if v is not None}, verify=True,
-        progress=not args.quiet, seed=args.seed, max_iterations=args.max_iterations,
+        progress=not args.quiet, seed=args.seed, cycle=args.cycle, max_iterations=args.max_iterations,
         polish_iterations=args.polish_iterations,
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summary = summary_dict(res)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
-    (out / "history.json").write_text(json.dumps(res.history, default=_json_default) + "\n")
+    (out / "summary.json").write_text(json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n")
+    (out / "history.json").write_text(json.dumps(_json_ready(res.history), allow_nan=False) + "\n")
     res.cam.save(out / "law.json")
     export_point_table(res.cam, out / "cam_points.csv")
     export_xyva_table(res.cam, out / "cam_xyva.csv")
@@ -354,6 +375,33 @@ def _cmd_optimize(args):
     return 0 if res.success else 1
 
 
+def _cmd_batch(args):
+    from .batch import BatchError, load_batch, run_batch
+    from .store import CaseStore
+
+    if args.workers is not None and args.workers < 0:
+        raise BatchError(f"--workers {args.workers}: must be >= 0")
+    batch = load_batch(args.batch_file)
+    try:
+        report = run_batch(batch, args.store, workers=args.workers, scheduler=args.scheduler,
+                           dask_local=args.dask_local, progress=not args.quiet, retry_failed=args.retry_failed,
+                           timeseries=True if args.timeseries else None)
+    except KeyboardInterrupt:
+        print("prototype: interrupted; finished cases are in the store: run the same command again to resume",
+              file=sys.stderr)
+        return 130
+    print(report.describe())
+    for cid, label, error in report.failures[:20]:
+        print(f"  failed {cid[:12]} {label}: {error}")
+    if len(report.failures) > 20:
+        print(f"  ... and {len(report.failures) - 20} more (see the store or the export)")
+    if args.export:
+        with CaseStore(args.store, create=False, readonly=True) as st:
+            path = st.export(args.export, batch.name)
+        print(f"wrote {path}")
+    return 0 if report.ok else 1
+
+
 _COMMANDS = {
     "study": _cmd_study,
     "simulate": _cmd_simulate,
@@ -362,6 +410,7 @@ _COMMANDS = {
     "rig": _cmd_rig,
     "jred": _cmd_jred,
     "optimize": _cmd_optimize,
+    "batch": _cmd_batch,
 }
 
 

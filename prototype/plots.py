@@ -173,3 +173,35 @@ def optimize_figures(initial_cam, optimal_cam, initial_result, optimal_result, o
     ax.legend(fontsize=8, loc="best")
     fig.savefig(out / "optimize_grid_power.png")
     plt.close(fig)
+
+
+def trace_overlay_figure(panels, path, title="", before=None):
+    """Simulated against measured traces, one panel per signal (stacked, shared time axis).
+
+    ``panels``: list of dicts with ``name``, ``label``, ``unit``, ``t`` [s],
+    ``measured``, ``simulated`` and optionally ``measured_raw`` (the
+    unfiltered measurement, drawn thin and light). ``before``: the same list
+    for a second simulation (e.g. the start rig of an identification), drawn
+    dashed.
+    """
+    plt = _plt()
+    n = len(panels)
+    fig, axes = plt.subplots(n, 1, figsize=(6.8, 1.9 * n + 0.6), sharex=True, squeeze=False)
+    prior = {p["name"]: p for p in (before or [])}
+    for ax, p in zip(axes[:, 0], panels):
+        if p.get("measured_raw") is not None:
+            ax.plot(p["t"], p["measured_raw"], color="0.75", lw=0.5, label="measured (raw)")
+        ax.plot(p["t"], p["measured"], color="C0", lw=0.9, label="measured")
+        if p["name"] in prior:
+            ax.plot(prior[p["name"]]["t"], prior[p["name"]]["simulated"], color="C2", lw=0.8, ls="--",
+                    label="simulated, start rig")
+        ax.plot(p["t"], p["simulated"], color="C3", lw=0.9,
+                label="simulated" if before is None else "simulated, identified")
+        ax.set_ylabel(f"{p['name']} [{p['unit']}]")
+        ax.set_title(p["label"], fontsize=8, loc="left")
+        ax.legend(loc="best", fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    axes[-1, 0].set_xlabel("simulation time [s]")
+    fig.savefig(path)
+    plt.close(fig)
