@@ -205,3 +205,81 @@ def trace_overlay_figure(panels, path, title="", before=None):
     axes[-1, 0].set_xlabel("simulation time [s]")
     fig.savefig(path)
     plt.close(fig)
+
+
+def breakpoints_figure(series, poly5_energy, poly5_peak, path):
+    """Optimal grid energy and peak grid power against n: ``series[spline] = (ns, energies, peaks)``."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(8.4, 3.0))
+    for spline, (ns, e, pk) in series.items():
+        a1.plot(ns, e, marker="o", label=spline)
+        a2.plot(ns, pk, marker="o", label=spline)
+    a1.axhline(poly5_energy, color="0.5", ls="--", lw=0.8, label="Poly5")
+    a2.axhline(poly5_peak, color="0.5", ls="--", lw=0.8, label="Poly5")
+    a1.set_xlabel("breakpoints n")
+    a2.set_xlabel("breakpoints n")
+    a1.set_ylabel("optimal grid energy [J]")
+    a2.set_ylabel("optimal peak grid power [W]")
+    a1.set_title("cost: energy", fontsize=9)
+    a2.set_title("cost: peak_power", fontsize=9)
+    a1.legend(fontsize=8)
+    a2.legend(fontsize=8)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def bar_pair_figure(labels, left, right, left_label, right_label, path, title=""):
+    """Two bar charts side by side over the same labels."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.0, 3.2))
+    x = np.arange(len(labels))
+    a1.bar(x, left, color="C0")
+    a2.bar(x, right, color="C1")
+    for ax, lab in ((a1, left_label), (a2, right_label)):
+        ax.set_xticks(x)
+        ax.set_xticklabels(labels, rotation=30, ha="right", fontsize=8)
+        ax.set_ylabel(lab)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def stacked_losses_figure(labels, terms, values, path, title=""):
+    """Stacked bars of loss energies: ``values[i][k]`` = energy of term k for law i [J]."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.8, 3.4))
+    x = np.arange(len(labels))
+    bottom = np.zeros(len(labels))
+    v = np.asarray(values, dtype=float)
+    for k, term in enumerate(terms):
+        ax.bar(x, v[:, k], bottom=bottom, label=term)
+        bottom += v[:, k]
+    ax.set_xticks(x)
+    ax.set_xticklabels(labels, rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("energy over the cycle [J]")
+    ax.legend(fontsize=7, ncol=2)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def robustness_figure(corners, poly5, nominal, reoptimised, path, title=""):
+    """Grid energy per factorial corner for Poly5, the nominal optimum and the re-optimised law."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.8, 3.2))
+    x = np.arange(len(corners))
+    w = 0.27
+    ax.bar(x - w, poly5, w, label="Poly5")
+    ax.bar(x, nominal, w, label="nominal optimum")
+    ax.bar(x + w, reoptimised, w, label="re-optimised")
+    ax.set_xticks(x)
+    ax.set_xticklabels(corners)
+    ax.set_xlabel("corner (signs of K_t, R, v_s)")
+    ax.set_ylabel("grid energy [J]")
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.savefig(path)
+    plt.close(fig)

@@ -26,6 +26,13 @@ def main(out_dir, quick=False, rig="paper"):
     np.savetxt(out / "jred.csv", np.column_stack([theta_deg, j, dj]), delimiter=",", fmt="%.9g",
                header="crank_angle [deg],J_red [kg m^2],dJ_red_dtheta [kg m^2/rad]", comments="")
     plots.jred_figure(theta_deg, j, dj, out / "jred.png", rig_name=r.name)
+    i_min, i_max = int(np.argmin(j)), int(np.argmax(j))
+    (out / "jred.md").write_text("\n".join([
+        f"# Reduced inertia J_red (rig {r.name})", "",
+        "| | crank angle [deg] | J_red [kg m^2] |", "|---:|---:|---:|",
+        f"| minimum | {theta_deg[i_min]:.1f} | {j[i_min]:.5g} |",
+        f"| maximum | {theta_deg[i_max]:.1f} | {j[i_max]:.5g} |", "",
+        f"max |dJ_red/dtheta| = {np.max(np.abs(dj)):.4g} kg m^2/rad", "", "![J_red](jred.png)", ""]))
     return {"J_red_min_kg_m2": float(j.min()), "J_red_max_kg_m2": float(j.max())}
 
 

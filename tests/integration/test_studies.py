@@ -6,14 +6,37 @@ import pytest
 from prototype.cli import STUDIES, main as cli_main
 
 ROOT = Path(__file__).resolve().parents[2]
-PRESENT = [s for s in STUDIES if (ROOT / "studies" / f"{s}.py").exists()]
 
 
-@pytest.mark.parametrize("name", PRESENT)
+def test_every_study_has_a_script():
+    assert [s for s in STUDIES if not (ROOT / "studies" / f"{s}.py").exists()] == []
+
+
+@pytest.mark.parametrize("name", STUDIES)
 def test_study_quick(name, tmp_path):
     assert cli_main(["study", name, "--quick", "--out", str(tmp_path)]) == 0
     files = {p.suffix for p in tmp_path.iterdir()}
     assert ".csv" in files and ".png" in files
+    assert ".md" in files
+
+
+def test_study_all_quick_writes_index(tmp_path):
+    assert cli_main(["study", "all", "--quick", "--out", str(tmp_path)]) == 0
+    index = (tmp_path / "index.md").read_text()
+    for name in STUDIES:
+        assert f"## {name}" in index and (tmp_path / name).is_dir()
+
+
+def test_robustness_corners_are_a_full_factorial():
+    from importlib import util
+
+    spec = util.spec_from_file_location("robustness_study", ROOT / "studies" / "robustness.py")
+    mod = util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    corners = mod.corners("paper")
+    assert len(corners) == 8 and len({c[0] for c in corners}) == 8
+    kt = [ov["motor.torque_constant"] for _, ov in corners]
+    assert sorted(set(round(v, 9) for v in kt)) == [round(3.23 * 0.9, 9), round(3.23 * 1.1, 9)]
 
 
 def test_payload_study_physics(tmp_path):

@@ -1,0 +1,59 @@
+"""Study: loss breakdown of Poly5 and of the optima of the four costs (multibody prototype).
+
+Same five laws as the cost study. For each law: the energy of every loss term
+over the first cycle, its change against Poly5 in percent, and the
+drain-resistor energy. Writes ``losses.md``, ``losses.csv`` and ``losses.png``.
+
+    python studies/losses.py OUT_DIR [--quick]
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _common  # noqa: E402
+import costs as cost_study  # noqa: E402
+
+from prototype import plots  # noqa: E402
+
+TERMS = ("friction", "copper", "iron", "switching", "conduction", "load_independent", "drain_resistor")
+
+
+def main(out_dir, quick=False, rig="paper"):
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summaries = cost_study.laws(rig, quick)
+    ref = summaries["Poly5"]["losses_J"]
+    rows = []
+    for label, s in summaries.items():
+        L = s["losses_J"]
+        row = [label]
+        for t in TERMS:
+            row += [L[t], _common.pct(L[t], ref[t]) if ref[t] > 0 else float("nan")]
+        row += [sum(L.values()), _common.pct(sum(L.values()), sum(ref.values())), s["grid_energy_J"]]
+        rows.append(tuple(row))
+    header = ["law"]
+    for t in TERMS:
+        header += [f"{t} [J]", "vs Poly5 [%]"]
+    header += ["all losses [J]", "vs Poly5 [%]", "grid energy [J]"]
+    _common.write_csv(out / "losses.csv", header, rows)
+    fmt = ["{}"] + ["{:.3f}", "{:+.1f}"] * len(TERMS) + ["{:.3f}", "{:+.1f}", "{:.3f}"]
+    table = _common.markdown_table(header, rows, fmt)
+    fid = "reduced" if quick else "multibody"
+    text = [f"# Loss breakdown (rig {rig}, first cycle, {fid} prototype{', quick' if quick else ''})", "",
+            "Energy of each loss term over the cycle; `vs Poly5` is the change in percent (nan where Poly5 has "
+            "none: the drain resistor does not fire on these laws unless the DC bus reaches v_on_R).", "", table, "",
+            "![losses](losses.png)", ""]
+    (out / "losses.md").write_text("\n".join(text))
+    plots.stacked_losses_figure([r[0] for r in rows], TERMS, [[s["losses_J"][t] for t in TERMS]
+                                                              for s in summaries.values()], out / "losses.png",
+                                title=f"loss breakdown, rig {rig} ({fid})")
+    return {"rows": rows}
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2:
+        sys.exit("usage: python studies/losses.py OUT_DIR [--quick]")
+    main(sys.argv[1], quick="--quick" in sys.argv)
