@@ -176,30 +176,36 @@ def optimize_figures(initial_cam, optimal_cam, initial_result, optimal_result, o
 
 
 def trace_overlay_figure(panels, path, title="", before=None):
-    """Simulated against measured traces, one panel per signal (stacked, shared time axis).
+    """Simulated against measured traces, one panel per signal, each with its error strip below.
 
     ``panels``: list of dicts with ``name``, ``label``, ``unit``, ``t`` [s],
     ``measured``, ``simulated`` and optionally ``measured_raw`` (the
     unfiltered measurement, drawn thin and light). ``before``: the same list
     for a second simulation (e.g. the start rig of an identification), drawn
-    dashed.
+    dashed. The strip under each panel shows simulated - measured.
     """
     plt = _plt()
     n = len(panels)
-    fig, axes = plt.subplots(n, 1, figsize=(6.8, 1.9 * n + 0.6), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(2 * n, 1, figsize=(6.8, 2.3 * n + 0.6), sharex=True, squeeze=False,
+                             gridspec_kw={"height_ratios": [3, 1.2] * n}, layout="constrained")
     prior = {p["name"]: p for p in (before or [])}
-    for ax, p in zip(axes[:, 0], panels):
+    for k, p in enumerate(panels):
+        ax, ax_e = axes[2 * k, 0], axes[2 * k + 1, 0]
         if p.get("measured_raw") is not None:
-            ax.plot(p["t"], p["measured_raw"], color="0.75", lw=0.5, label="measured (raw)")
+            ax.plot(p["t"], p["measured_raw"], color="0.78", lw=0.5, label="measured (raw)")
         ax.plot(p["t"], p["measured"], color="C0", lw=0.9, label="measured")
         if p["name"] in prior:
-            ax.plot(prior[p["name"]]["t"], prior[p["name"]]["simulated"], color="C2", lw=0.8, ls="--",
-                    label="simulated, start rig")
-        ax.plot(p["t"], p["simulated"], color="C3", lw=0.9,
+            q = prior[p["name"]]
+            ax.plot(q["t"], q["simulated"], color="C2", lw=0.8, ls="--", label="simulated, start rig")
+            ax_e.plot(q["t"], q["simulated"] - q["measured"], color="C2", lw=0.6, ls="--")
+        ax.plot(p["t"], p["simulated"], color="C3", lw=0.8,
                 label="simulated" if before is None else "simulated, identified")
+        ax_e.plot(p["t"], p["simulated"] - p["measured"], color="C3", lw=0.6)
+        ax_e.axhline(0.0, color="0.4", lw=0.5)
         ax.set_ylabel(f"{p['name']} [{p['unit']}]")
+        ax_e.set_ylabel("sim - meas", fontsize=7)
         ax.set_title(p["label"], fontsize=8, loc="left")
-        ax.legend(loc="best", fontsize=7)
+        ax.legend(loc="upper right", fontsize=6, framealpha=0.7)
     if title:
         fig.suptitle(title, fontsize=9)
     axes[-1, 0].set_xlabel("simulation time [s]")

@@ -156,15 +156,20 @@ class Simulation:
             self._model = None
 
     # ------------------------------------------------------------------ stability
-    def inertia_range(self, cam: Cam | None = None, n=9):
-        """Range of ``J_red`` [kg m^2] visited by the cam's reference motion (n values)."""
+    def inertia_range(self, cam: Cam | None = None, n=9, p=None):
+        """Range of ``J_red`` [kg m^2] visited by the cam's reference motion (n values).
+
+        ``p``: mechanism parameters (default: the built rig's; a run with
+        overrides passes its own, e.g. a changed rotor inertia).
+        """
         cam = cam or self.cam
-        key = (id(cam), self._build.p.tobytes(), n)
+        p = self._build.p if p is None else p
+        key = (id(cam), p.tobytes(), n)
         if getattr(self, "_inertia_key", None) == key:
             return self._inertia_value
         t = np.linspace(0.0, cam.cycle_time, 2001)
         theta = cam.sample(t)[0]
-        j, _ = kin.reduced_inertia(np.asarray(theta, dtype=float), self._build.p)
+        j, _ = kin.reduced_inertia(np.asarray(theta, dtype=float), p)
         self._inertia_key, self._inertia_cam = key, cam  # keep cam alive so its id stays unique
         self._inertia_value = np.linspace(float(j.min()), float(j.max()), n)
         return self._inertia_value
@@ -172,7 +177,7 @@ class Simulation:
     def stability(self, cam: Cam | None = None, build: _Build | None = None):
         """Spectral radius of each sampled loop over the ``J_red`` range; list of LoopStability."""
         b = build or self._build
-        inertias = self.inertia_range(cam)
+        inertias = self.inertia_range(cam, p=b.p)
         key = (b.m.tobytes(), b.q.tobytes(), inertias.tobytes(), self.substeps)
         if key not in self._stability_cache:
             self._stability_cache[key] = stab.check_loops(b.m, b.q, inertias, self.substeps)

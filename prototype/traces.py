@@ -1,0 +1,1141 @@
+"""Recorded traces: import from CSV, alignment with the simulation, comparison metrics.
+
+A *trace set* is one recorded run on the rig: a CSV file (a drive-scope or
+data-logger export) and a small TOML *mapping file* that says which column is
+time, which column holds which signal in which unit, when the cam cycle
+started, and which motion law was run under which conditions
+(:func:`load_traces`). :func:`compare` simulates the same motion on a rig,
+aligns the trace with the simulation in time (cross-correlation over a
+bounded shift), resamples the simulation onto the measured sample times and
+returns per-signal errors (:class:`Comparison`).
+
+Mapping file
+------------
+::
+
+    description = "rig run 12, no payload"   # free text (optional)
+    source = "measured"                       # 'measured' or 'synthetic' (optional)
+
+    [file]
+    path = "run12.csv"          # the CSV, relative to the mapping file
+    delimiter = "auto"          # ';', ',', 'tab' or 'auto' (default)
+    decimal = "auto"            # '.', ',' or 'auto' (default); ',' needs another delimiter
+    header_row = 0              # line number (1-based) of the column names; 0 = find it (default)
+
+    [time]
+    column = "Time [ms]"        # header name, or a 1-based column number
+    unit = "ms"                 # s, ms, us
+    scale = 1.0                 # extra factor (default 1)
+    offset = 0.020              # file time [s] at which the cam cycle starts (default 0)
+    max_shift = 0.005           # bound of the alignment search around 'offset' [s] (default 0.01; 0: no search)
+    align = "auto"              # signal or list of signals for the cross-correlation (default: all but v_dc)
+
+    [run]
+    law = "poly5"               # the rig's reference cycle, or a law.json path (relative to the mapping file)
+    cycles = 1                  # cycles recorded from rest (default 1)
+    payload_mass = 0.0          # [kg] (default: the rig's)
+    [run.overrides]             # other run conditions, as rig override keys (optional)
+    "drive.dc_bus_peak_voltage" = 560.0
+
+    [signals.i_q]               # one table per signal; names as in prototype.result.SERIES
+    column = "Iq [A]"
+    unit = "A"
+    scale = 1.0                 # value [SI] = raw * unit * scale + offset
+    offset = 0.0                # [SI unit of the signal]
+    sigma = 0.05                # noise standard deviation [SI] (optional; default estimated from the data)
+    filter = 0.0                # centred moving-average window [s] (default 0: none)
+
+Signals that can be mapped are listed in :data:`SIGNALS` (crank angle
+``theta``, ``tracking_error`` = theta* - theta, ``i_q``, ``v_dc``, grid power
+``p_el``, ...); units per quantity in :data:`UNITS`. A drive that reports
+the following error as actual - command needs ``scale = -1``.
+
+CSV files
+---------
+Comma-, semicolon- or tab-separated, with ``.`` or ``,`` as decimal mark,
+any number of header lines before the data (device, date, sample rate ...):
+the data block is the longest run of lines that are all numbers, the column
+names are the nearest line above it with the same number of fields. UTF-8
+(with or without BOM), otherwise Windows-1252. Empty fields are missing
+values (an error in a used column). Checks, each a :class:`TraceError` naming
+file, column or key, the value and what is allowed: missing columns, time not
+strictly increasing, units not understood, gaps (a time step above 1.5
+median sample periods), a trace that does not cover the cycles of the law.
+
+Times
+-----
+The simulation time of a measured sample is ``t_sim = t_file - offset -
+shift``: ``offset`` from the mapping file, ``shift`` found by the alignment
+(within ``+-max_shift``). The simulation starts at rest with the bus at
+``v_dc_up`` (MODEL.md section 8), so a trace must be recorded from the start
+of a motion out of standstill.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import LawError, PrototypeError, RigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+class TraceError(PrototypeError):
+    """A trace file or its mapping file is invalid, or does not fit the run."""
+
+
+# --------------------------------------------------------------------------- signals and units
+
+#: signal name -> (quantity, description); names are those of prototype.result.SERIES
+SIGNALS = {
+    "theta": ("angle", "crank angle theta"),
+    "theta_ref": ("angle", "reference crank angle theta*"),
+    "tracking_error": ("angle", "tracking error theta* - theta"),
+    "omega": ("speed", "crank speed w"),
+    "omega_ref": ("speed", "reference crank speed w*"),
+    "i_q": ("current", "q-axis stator current"),
+    "i_d": ("current", "d-axis stator current"),
+    "i_q_ref": ("current", "q-axis current set point i_q*"),
+    "v_d": ("voltage", "applied d-axis voltage"),
+    "v_q": ("voltage", "applied q-axis voltage"),
+    "v_dc": ("voltage", "DC-bus voltage"),
+    "tau_m": ("torque", "motor air-gap torque"),
+    "p_el": ("power", "power from the grid P_el"),
+    "p_inv": ("power", "power into the inverter P_inv"),
+}
+
+_DEG = math.pi / 180.0
+#: quantity -> {unit: factor to SI}
+UNITS = {
+    "time": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "μs": 1e-6},
+    "angle": {"rad": 1.0, "mrad": 1e-3, "urad": 1e-6, "deg": _DEG, "mdeg": 1e-3 * _DEG, "rev": 2.0 * math.pi},
+    "speed": {"rad/s": 1.0, "deg/s": _DEG, "rpm": 2.0 * math.pi / 60.0, "rev/s": 2.0 * math.pi},
+    "current": {"A": 1.0, "mA": 1e-3},
+    "voltage": {"V": 1.0, "mV": 1e-3, "kV": 1e3},
+    "torque": {"N m": 1.0, "Nm": 1.0, "mNm": 1e-3},
+    "power": {"W": 1.0, "kW": 1e3, "mW": 1e-3},
+}
+#: SI unit of each quantity
+SI_UNITS = {"time": "s", "angle": "rad", "speed": "rad/s", "current": "A", "voltage": "V", "torque": "N m",
+            "power": "W"}
+
+#: signals whose simulated values are means over a step (sampled at the step's midpoint)
+_STEP_MEAN = {"tau_m", "p_el", "p_inv"}
+
+#: a time step longer than this many median sample periods is a gap
+GAP_FACTOR = 1.5
+DEFAULT_MAX_SHIFT = 0.01
+
+_TOP_KEYS = {"description", "source", "file", "time", "run", "signals"}
+_FILE_KEYS = {"path", "delimiter", "decimal", "header_row"}
+_TIME_KEYS = {"column", "unit", "scale", "offset", "max_shift", "align"}
+_RUN_KEYS = {"law", "cycles", "payload_mass", "overrides"}
+_SIGNAL_KEYS = {"column", "unit", "scale", "offset", "sigma", "filter"}
+_SOURCES = ("measured", "synthetic", "unspecified")
+
+
+def unit_factor(quantity: str, unit: str, where: str) -> float:
+    """Factor from ``unit`` to SI for a ``quantity`` (exact match, else a unique case-insensitive one)."""
+    table = UNITS[quantity]
+    if not isinstance(unit, str):
+        raise TraceError(f"{where} = {unit!r}: must be a unit string; allowed for {quantity}: {', '.join(table)}")
+    u = unit.strip()
+    if u in table:
+        return table[u]
+    # case-insensitive fallback ('kw', 'DEG', 'a'), but never 'M' (mega) for 'm' (milli)
+    matches = [k for k in table if k.lower() == u.lower() and not (u[:1] == "M" and k[:1] == "m")]
+    if len(set(table[k] for k in matches)) == 1:
+        return table[matches[0]]
+    raise TraceError(f"{where} = {unit!r}: unit not understood; allowed for {quantity}: {', '.join(table)}")
+
+
+# --------------------------------------------------------------------------- CSV reading
+
+
+@dataclass
+class Table:
+    """Numbers of a CSV file.
+
+    Attributes
+    ----------
+    path : Path
+    columns : list of str
+        Column names (``'1'``, ``'2'``, ... without a header row).
+    data : ndarray, shape (rows, columns)
+        Values; NaN where a field is empty.
+    lines : ndarray of int
+        1-based line number of each data row.
+    delimiter, decimal : str
+        What was used.
+    header_line : int
+        1-based line of the column names (0: none).
+    header_block : list of str
+        Lines above the column names (device, date, ...).
+    """
+
+    path: Path
+    columns: list
+    data: np.ndarray
+    lines: np.ndarray
+    delimiter: str
+    decimal: str
+    header_line: int
+    header_block: list
+
+    def column(self, ref, where: str):
+        """Index of a column by name (exact, then unique case-insensitive) or 1-based number."""
+        n = len(self.columns)
+        if isinstance(ref, bool) or not isinstance(ref, (str, int)):
+            raise TraceError(f"{where} = {ref!r}: must be a column name or a 1-based column number")
+        if isinstance(ref, int):
+            if 1 <= ref <= n:
+                return ref - 1
+            raise TraceError(f"{where} = {ref!r}: no such column in {self.path}; allowed: 1..{n}")
+        name = ref.strip()
+        if name in self.columns:
+            return self.columns.index(name)
+        low = [i for i, c in enumerate(self.columns) if c.lower() == name.lower()]
+        if len(low) == 1:
+            return low[0]
+        avail = ", ".join(repr(c) for c in self.columns) if self.header_line else f"(no header row) 1..{n}"
+        raise TraceError(f"{where} = {ref!r}: column not found in {self.path}; available: {avail}")
+
+
+_DELIMITERS = {";": ";", ",": ",", "tab": "\t", "\t": "\t"}
+
+
+def _decode(path: Path) -> str:
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise TraceError(f"trace file {str(path)!r} does not exist") from None
+    except OSError as exc:
+        raise TraceError(f"trace file {str(path)!r}: cannot be read ({exc.strerror})") from None
+    for enc in ("utf-8-sig", "cp1252", "latin-1"):
+        try:
+            return raw.decode(enc)
+        except UnicodeDecodeError:
+            continue
+    raise TraceError(f"trace file {str(path)!r}: not a text file")  # pragma: no cover - latin-1 decodes anything
+
+
+def _unquote(s: str) -> str:
+    s = s.strip()
+    if len(s) >= 2 and s[0] == s[-1] and s[0] in "\"'":
+        s = s[1:-1].strip()
+    return s
+
+
+def _parse_fields(line: str, delim: str, dec: str):
+    """Floats of a data line (NaN for empty fields), or None if it is not a data line."""
+    parts = [p.strip() for p in line.split(delim)]
+    if parts and parts[-1] == "" and len(parts) > 1:
+        parts = parts[:-1]  # trailing delimiter
+    if len(parts) < 2:
+        return None
+    out = []
+    n_num = 0
+    for p in parts:
+        p = _unquote(p)
+        if p == "":
+            out.append(math.nan)
+            continue
+        if dec == ",":
+            if "." in p:
+                return None
+            p = p.replace(",", ".")
+        elif "," in p:
+            return None
+        try:
+            v = float(p)
+        except ValueError:
+            return None
+        if not math.isfinite(v):
+            out.append(math.nan)
+            continue
+        out.append(v)
+        n_num += 1
+    return out if n_num >= 2 else None
+
+
+def _longest_run(parsed):
+    """(start, length, nfields) of the longest run of consecutive data lines with equal field count."""
+    best = (0, 0, 0)
+    start = None
+    nf = None
+    for i, row in enumerate(parsed + [None]):
+        if row is not None and (start is None or len(row) == nf):
+            if start is None:
+                start, nf = i, len(row)
+            continue
+        if start is not None:
+            length = i - start
+            if length > best[1] or (length == best[1] and nf > best[2]):
+                best = (start, length, nf)
+        start, nf = (i, len(row)) if row is not None else (None, None)
+    return best
+
+
+def read_table(path, delimiter="auto", decimal="auto", header_row=0) -> Table:
+    """Read a CSV export with an optional header block (see the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+    delimiter : {'auto', ';', ',', 'tab'}
+    decimal : {'auto', '.', ','}
+    header_row : int
+        1-based line number of the column names; 0: the nearest line above the
+        data with as many fields as the data.
+    """
+    path = Path(path)
+    text = _decode(path)
+    lines = text.splitlines()
+    if delimiter == "auto":
+        delims = [";", "\t", ","]
+    else:
+        delims = [_DELIMITERS[delimiter]]
+    decs = [".", ","] if decimal == "auto" else [decimal]
+    best = None
+    for d in delims:
+        for dec in decs:
+            if d == dec:
+                continue
+            parsed = [None if not ln.strip() else _parse_fields(ln, d, dec) for ln in lines]
+            start, length, nf = _longest_run(parsed)
+            key = (length, nf)
+            if length and (best is None or key > best[0]):
+                best = (key, d, dec, parsed, start)
+    if best is None or best[0][0] < 2:
+        shown = "auto" if delimiter == "auto" else repr(delimiter)
+        raise TraceError(
+            f"trace file {str(path)!r}: no block of numeric data rows found (delimiter {shown}, decimal "
+            f"{decimal!r}); allowed: ';', ',' or tab separated numbers, decimal '.' or ','"
+        )
+    (_, nf), delim, dec, parsed, start = best
+    # the data start at the first run of >= 2 such lines (a broken line inside the data is reported below)
+    for i in range(start):
+        if (parsed[i] is not None and len(parsed[i]) == nf and parsed[i + 1] is not None
+                and len(parsed[i + 1]) == nf):
+            start = i
+            break
+    # rows from the start of the block to the end of the file; a footer without numbers may follow
+    rows, row_lines = [], []
+    for i in range(start, len(lines)):
+        if not lines[i].strip():
+            continue
+        row = parsed[i]
+        if row is not None and len(row) == nf:
+            rows.append(row)
+            row_lines.append(i + 1)
+            continue
+        if any(r is not None for r in parsed[i + 1:]):
+            raise TraceError(
+                f"trace file {str(path)!r}: line {i + 1} {lines[i][:60]!r} is not {nf} numbers separated by "
+                f"{'tab' if delim == chr(9) else repr(delim)} with decimal {dec!r} like the data above it"
+            )
+        break
+    # column names
+    header_line = 0
+    names = None
+    if header_row:
+        if not (isinstance(header_row, int) and 1 <= header_row <= start):
+            raise TraceError(
+                f"trace file {str(path)!r}: header_row = {header_row!r}: must be a line number 1..{start} "
+                f"(above the data, which starts at line {start + 1})"
+            )
+        header_line = header_row
+    else:
+        for i in range(start - 1, -1, -1):
+            if not lines[i].strip():
+                continue
+            parts = lines[i].split(delim)
+            if parts and parts[-1].strip() == "" and len(parts) > 1:
+                parts = parts[:-1]
+            if len(parts) == nf:
+                header_line = i + 1
+            break
+    if header_line:
+        parts = lines[header_line - 1].split(delim)
+        if parts and parts[-1].strip() == "" and len(parts) > 1:
+            parts = parts[:-1]
+        if len(parts) != nf:
+            raise TraceError(
+                f"trace file {str(path)!r}: header_row = {header_line}: has {len(parts)} fields, the data {nf}"
+            )
+        names = [_unquote(p) for p in parts]
+    else:
+        names = [str(i + 1) for i in range(nf)]
+    block_end = header_line - 1 if header_line else start
+    return Table(
+        path=path,
+        columns=names,
+        data=np.array(rows, dtype=float),
+        lines=np.array(row_lines, dtype=int),
+        delimiter=delim,
+        decimal=dec,
+        header_line=header_line,
+        header_block=[ln for ln in lines[:block_end] if ln.strip()],
+    )
+
+
+# --------------------------------------------------------------------------- mapping
+
+
+@dataclass(frozen=True)
+class Signal:
+    """One mapped signal, converted to SI.
+
+    Attributes
+    ----------
+    name : str
+        Series name (:data:`SIGNALS`).
+    column : str
+        CSV column it came from.
+    unit : str
+        Unit in the file.
+    values : ndarray
+        Values [SI], one per row of the trace.
+    sigma : float or None
+        Noise standard deviation [SI] given in the mapping file (None: estimate).
+    filter_window : float
+        Centred moving-average window [s] (0: none).
+    """
+
+    name: str
+    column: str
+    unit: str
+    scale: float
+    offset: float
+    values: np.ndarray = field(repr=False)
+    sigma: float | None = None
+    filter_window: float = 0.0
+
+    @property
+    def quantity(self) -> str:
+        return SIGNALS[self.name][0]
+
+    @property
+    def si_unit(self) -> str:
+        return SI_UNITS[self.quantity]
+
+
+@dataclass(frozen=True)
+class TraceSet:
+    """One recorded run: the trace converted to SI and the conditions it was recorded under.
+
+    Attributes
+    ----------
+    mapping_path, csv_path : Path
+    description : str
+    source : str
+        ``'measured'``, ``'synthetic'`` or ``'unspecified'``.
+    time : ndarray
+        File time of every row [s] (unit and scale applied, offset not).
+    offset : float
+        File time at which the cam cycle starts [s].
+    max_shift : float
+        Bound of the alignment search [s].
+    align : tuple of str
+        Signals used for the alignment.
+    law : str
+        ``'poly5'`` or the law.json path as written in the mapping file.
+    law_path : Path or None
+    cycles : int
+    payload_mass : float or None
+        [kg]; None: the rig's.
+    overrides : dict
+        Other run conditions as rig override keys.
+    signals : dict of Signal
+    sample_period : float
+        Median time step [s].
+    """
+
+    mapping_path: Path
+    csv_path: Path
+    description: str
+    source: str
+    time: np.ndarray = field(repr=False)
+    offset: float
+    max_shift: float
+    align: tuple
+    law: str
+    law_path: Path | None
+    cycles: int
+    payload_mass: float | None
+    overrides: dict
+    signals: dict
+    sample_period: float
+    lines: np.ndarray = field(repr=False, default=None)
+
+    @property
+    def label(self) -> str:
+        """Short name of the run: the mapping file's stem."""
+        return self.mapping_path.stem
+
+    def run_conditions(self) -> dict:
+        """The rig overrides of this run (payload included)."""
+        out = dict(self.overrides)
+        if self.payload_mass is not None:
+            out["payload.mass"] = self.payload_mass
+        return out
+
+    def rig_for(self, rig):
+        """The rig under this run's conditions."""
+        from .rig import load_rig
+
+        rig = load_rig(rig)
+        cond = self.run_conditions()
+        if not cond:
+            return rig
+        try:
+            return rig.with_overrides(cond)
+        except RigError as exc:
+            raise TraceError(f"{self.mapping_path} [run]: {exc}") from None
+
+    def cam_for(self, rig):
+        """The motion law of this run on ``rig`` (already under the run's conditions)."""
+        from .motion.cam import Cam
+        from .simulation import cam_from_rig
+
+        if self.law_path is None:
+            return cam_from_rig(rig)
+        try:
+            return Cam.load(self.law_path)
+        except LawError as exc:
+            raise TraceError(f"{self.mapping_path} [run]: key 'law' = {self.law!r}: {exc}") from None
+
+    def check_covers(self, cycle_time: float):
+        """Raise TraceError unless the trace covers ``cycles`` cycles of ``cycle_time`` [s] after ``offset``."""
+        need = self.cycles * cycle_time
+        t0, t1 = float(self.time[0]), float(self.time[-1])
+        dt = self.sample_period
+        if t0 > self.offset + dt * 1.01 or t1 < self.offset + need - dt * 1.01:
+            raise TraceError(
+                f"{self.csv_path}: the trace covers file time {t0:.6g}..{t1:.6g} s, which does not hold the "
+                f"{self.cycles} cycle(s) of {cycle_time:g} s from offset {self.offset:g} s (needs {self.offset:.6g}.."
+                f"{self.offset + need:.6g} s); record a longer trace or correct [time] offset / [run] cycles"
+            )
+
+
+def _where(src, table, key):
+    return f"{src} [{table}]: key '{key}'" if table else f"{src}: key '{key}'"
+
+
+def _number(table, key, src, tname, default=None, min_=None, min_inclusive=True, required=False):
+    if key not in table:
+        if required:
+            raise TraceError(f"{_where(src, tname, key)}: missing required key")
+        return default
+    v = table[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise TraceError(f"{_where(src, tname, key)} = {v!r}: must be a finite number")
+    v = float(v)
+    if min_ is not None and (v < min_ or (not min_inclusive and v <= min_)):
+        raise TraceError(f"{_where(src, tname, key)} = {v!r}: must be {'>=' if min_inclusive else '>'} {min_:g}")
+    return v
+
+
+def _table(data, key, src, allowed, required=True):
+    if key not in data:
+        if required:
+            raise TraceError(f"{src}: missing required table [{key}]")
+        return {}
+    t = data[key]
+    if not isinstance(t, dict):
+        raise TraceError(f"{src}: key '{key}' must be a table [{key}], got {t!r}")
+    unknown = sorted(set(t) - set(allowed))
+    if unknown:
+        raise TraceError(f"{_where(src, key, unknown[0])}: unknown key; allowed: {', '.join(sorted(allowed))}")
+    return t
+
+
+def load_traces(mapping_path) -> TraceSet:
+    """Read a mapping file and its CSV; convert every signal to SI and check the time base.
+
+    Parameters
+    ----------
+    mapping_path : str or Path
+        The TOML mapping file (format in the module docstring).
+
+    Raises
+    ------
+    TraceError
+        With the file, the column or key, the value and what is allowed.
+    """
+    mpath = Path(mapping_path)
+    src = str(mpath)
+    try:
+        with open(mpath, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise TraceError(f"mapping file {src!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise TraceError(f"{src}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise TraceError(f"{src}: cannot be read: {exc.strerror}") from None
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise TraceError(f"{src}: key '{unknown[0]}': unknown key or table; allowed: {', '.join(sorted(_TOP_KEYS))}")
+    base = mpath.parent
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise TraceError(f"{_where(src, '', 'description')} = {description!r}: must be a string")
+    source = data.get("source", "unspecified")
+    if source not in _SOURCES:
+        raise TraceError(f"{_where(src, '', 'source')} = {source!r}: allowed: {', '.join(_SOURCES)}")
+
+    # [file]
+    ft = _table(data, "file", src, _FILE_KEYS)
+    if "path" not in ft or not isinstance(ft["path"], str) or not ft["path"].strip():
+        raise TraceError(f"{_where(src, 'file', 'path')}: missing or not a string; give the CSV file's path")
+    csv_path = Path(ft["path"])
+    if not csv_path.is_absolute():
+        csv_path = base / csv_path
+    delimiter = ft.get("delimiter", "auto")
+    if delimiter not in ("auto", *_DELIMITERS):
+        raise TraceError(f"{_where(src, 'file', 'delimiter')} = {delimiter!r}: allowed: 'auto', ';', ',', 'tab'")
+    decimal = ft.get("decimal", "auto")
+    if decimal not in ("auto", ".", ","):
+        raise TraceError(f"{_where(src, 'file', 'decimal')} = {decimal!r}: allowed: 'auto', '.', ','")
+    if decimal == "," and _DELIMITERS.get(delimiter) == ",":
+        raise TraceError(f"{_where(src, 'file', 'decimal')} = ',': not possible with delimiter ','")
+    header_row = ft.get("header_row", 0)
+    if isinstance(header_row, bool) or not isinstance(header_row, int) or header_row < 0:
+        raise TraceError(f"{_where(src, 'file', 'header_row')} = {header_row!r}: must be an integer >= 0 (0: find it)")
+    table = read_table(csv_path, delimiter=delimiter, decimal=decimal, header_row=header_row)
+
+    # [time]
+    tt = _table(data, "time", src, _TIME_KEYS)
+    if "column" not in tt:
+        raise TraceError(f"{_where(src, 'time', 'column')}: missing required key (the time column)")
+    tcol = table.column(tt["column"], _where(src, "time", "column"))
+    if "unit" not in tt:
+        raise TraceError(f"{_where(src, 'time', 'unit')}: missing required key; allowed: {', '.join(UNITS['time'])}")
+    tfac = unit_factor("time", tt["unit"], _where(src, "time", "unit"))
+    tscale = _number(tt, "scale", src, "time", 1.0, min_=0.0, min_inclusive=False)
+    offset = _number(tt, "offset", src, "time", 0.0)
+    max_shift = _number(tt, "max_shift", src, "time", DEFAULT_MAX_SHIFT, min_=0.0)
+    t_raw = table.data[:, tcol]
+    _check_finite(t_raw, table, tcol, src, "time")
+    time = t_raw * tfac * tscale
+    dt = np.diff(time)
+    if time.size < 3:
+        raise TraceError(f"{table.path}: only {time.size} data rows; a trace needs many samples")
+    bad = np.nonzero(~(dt > 0))[0]
+    if bad.size:
+        i = int(bad[0])
+        raise TraceError(
+            f"{table.path}: column {table.columns[tcol]!r}: time not strictly increasing at line "
+            f"{table.lines[i + 1]} ({t_raw[i + 1]!r} after {t_raw[i]!r} at line {table.lines[i]}); "
+            "time must increase from row to row"
+        )
+    period = float(np.median(dt))
+    gaps = np.nonzero(dt > GAP_FACTOR * period)[0]
+    if gaps.size:
+        i = int(gaps[0])
+        raise TraceError(
+            f"{table.path}: column {table.columns[tcol]!r}: gap of {dt[i]:.6g} s before line {table.lines[i + 1]} "
+            f"(t = {time[i]:.6g} -> {time[i + 1]:.6g} s); the median sample period is {period:.6g} s and at most "
+            f"{GAP_FACTOR:g} periods are allowed between rows"
+        )
+
+    # [signals]
+    st = data.get("signals")
+    if not isinstance(st, dict) or not st:
+        raise TraceError(f"{src}: missing [signals.NAME] tables; allowed names: {', '.join(SIGNALS)}")
+    signals = {}
+    for name, spec in st.items():
+        tname = f"signals.{name}"
+        if name not in SIGNALS:
+            raise TraceError(f"{src} [{tname}]: unknown signal {name!r}; allowed: {', '.join(SIGNALS)}")
+        if not isinstance(spec, dict):
+            raise TraceError(f"{src}: key 'signals.{name}' must be a table [{tname}]")
+        unknown = sorted(set(spec) - _SIGNAL_KEYS)
+        if unknown:
+            raise TraceError(f"{_where(src, tname, unknown[0])}: unknown key; allowed: {', '.join(sorted(_SIGNAL_KEYS))}")
+        if "column" not in spec:
+            raise TraceError(f"{_where(src, tname, 'column')}: missing required key")
+        col = table.column(spec["column"], _where(src, tname, "column"))
+        quantity = SIGNALS[name][0]
+        if "unit" not in spec:
+            raise TraceError(
+                f"{_where(src, tname, 'unit')}: missing required key; allowed for {quantity}: {', '.join(UNITS[quantity])}"
+            )
+        fac = unit_factor(quantity, spec["unit"], _where(src, tname, "unit"))
+        scale = _number(spec, "scale", src, tname, 1.0)
+        if scale == 0:
+            raise TraceError(f"{_where(src, tname, 'scale')} = 0.0: must be non-zero")
+        soff = _number(spec, "offset", src, tname, 0.0)
+        sigma = _number(spec, "sigma", src, tname, None, min_=0.0, min_inclusive=False)
+        window = _number(spec, "filter", src, tname, 0.0, min_=0.0)
+        raw = table.data[:, col]
+        _check_finite(raw, table, col, src, tname)
+        if window and window < 2 * period:
+            raise TraceError(
+                f"{_where(src, tname, 'filter')} = {window!r}: shorter than two sample periods ({2 * period:.6g} s); "
+                "use 0 for no filter"
+            )
+        signals[name] = Signal(
+            name=name, column=table.columns[col], unit=str(spec["unit"]), scale=scale, offset=soff,
+            values=raw * fac * scale + soff, sigma=sigma, filter_window=window,
+        )
+
+    align = tt.get("align", "auto")
+    if align == "auto":
+        align_t = tuple(n for n in signals if n != "v_dc") or tuple(signals)
+    else:
+        names = [align] if isinstance(align, str) else align
+        if not isinstance(names, list) or not names or not all(isinstance(a, str) for a in names):
+            raise TraceError(f"{_where(src, 'time', 'align')} = {align!r}: must be 'auto', a signal name or a list of them")
+        for a in names:
+            if a not in signals:
+                raise TraceError(
+                    f"{_where(src, 'time', 'align')}: signal {a!r} is not mapped; mapped: {', '.join(signals)}"
+                )
+        align_t = tuple(names)
+
+    # [run]
+    rt = _table(data, "run", src, _RUN_KEYS)
+    law = rt.get("law", "poly5")
+    if not isinstance(law, str) or not law.strip():
+        raise TraceError(f"{_where(src, 'run', 'law')} = {law!r}: must be 'poly5' or a law.json path")
+    law_path = None
+    if law != "poly5":
+        law_path = Path(law)
+        if not law_path.is_absolute():
+            law_path = base / law_path
+        if not law_path.exists():
+            raise TraceError(f"{_where(src, 'run', 'law')} = {law!r}: file {str(law_path)!r} does not exist; "
+                             "allowed: 'poly5' or a law.json path (relative to the mapping file)")
+    cycles = rt.get("cycles", 1)
+    if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
+        raise TraceError(f"{_where(src, 'run', 'cycles')} = {cycles!r}: must be an integer >= 1")
+    payload = _number(rt, "payload_mass", src, "run", None, min_=0.0)
+    overrides = rt.get("overrides", {})
+    if not isinstance(overrides, dict):
+        raise TraceError(f"{_where(src, 'run', 'overrides')} = {overrides!r}: must be a table of rig override keys")
+    if "payload.mass" in overrides and payload is not None:
+        raise TraceError(f"{_where(src, 'run.overrides', 'payload.mass')}: given twice (also [run] payload_mass)")
+    trace = TraceSet(
+        mapping_path=mpath, csv_path=csv_path, description=description, source=source, time=time, offset=offset,
+        max_shift=max_shift, align=align_t, law=law, law_path=law_path, cycles=cycles, payload_mass=payload,
+        overrides=dict(overrides), signals=signals, sample_period=period, lines=table.lines,
+    )
+    if law_path is not None:  # the law's cycle time is known without a rig: check the length now
+        trace.check_covers(trace.cam_for(None).cycle_time)
+    return trace
+
+
+def _check_finite(values, table, col, src, what):
+    bad = np.nonzero(~np.isfinite(values))[0]
+    if bad.size:
+        raise TraceError(
+            f"{table.path}: column {table.columns[col]!r} ([{what}] in {src}): empty or non-numeric value at line "
+            f"{table.lines[bad[0]]} ({bad.size} such rows); every row needs a number in a used column"
+        )
+
+
+# --------------------------------------------------------------------------- simulation side
+
+
+def simulated_at(result, name: str, t) -> np.ndarray:
+    """A simulated series linearly interpolated at simulation times ``t`` [s].
+
+    Instantaneous series are the values at the start of each step; step-mean
+    series (``p_el``, ``p_inv``, ``tau_m``) are placed at the step's midpoint.
+    Outside the simulated span the first / last value is held (the rig is at
+    rest before the start).
+    """
+    ts = result["t"]
+    if name in _STEP_MEAN:
+        ts = ts + 0.5 * result.meta["step_s"]
+    return np.interp(np.asarray(t, dtype=float), ts, result[name])
+
+
+def moving_average(x, n: int) -> np.ndarray:
+    """Centred moving average over ``n`` samples, edges padded with the end values."""
+    n = int(n)
+    if n <= 1:
+        return np.asarray(x, dtype=float)
+    from scipy.ndimage import uniform_filter1d
+
+    return uniform_filter1d(np.asarray(x, dtype=float), size=n, mode="nearest")
+
+
+def filter_samples(signal: Signal, period: float) -> int:
+    """Number of samples of the signal's moving-average window (1: no filter)."""
+    if not signal.filter_window:
+        return 1
+    return max(int(round(signal.filter_window / period)), 1)
+
+
+def estimate_noise(x) -> float:
+    """Robust white-noise standard deviation of a sampled smooth signal.
+
+    From the second difference (variance ``6 sigma^2`` for white noise) with
+    the median absolute deviation, so steps and slow curvature hardly count.
+    """
+    x = np.asarray(x, dtype=float)
+    if x.size < 5:
+        return 0.0
+    d2 = x[2:] - 2.0 * x[1:-1] + x[:-2]
+    mad = np.median(np.abs(d2 - np.median(d2)))
+    return float(1.4826 * mad / math.sqrt(6.0))
+
+
+def noise_sigma(signal: Signal, period: float) -> float:
+    """Noise standard deviation of a mapped signal [SI], after its filter: the mapping's ``sigma`` or an estimate.
+
+    A moving average over ``n`` samples divides white noise by ``sqrt(n)``.
+    """
+    raw = signal.sigma if signal.sigma is not None else estimate_noise(signal.values)
+    return raw / math.sqrt(filter_samples(signal, period))
+
+
+def _pearson(a, b):
+    a = a - a.mean()
+    b = b - b.mean()
+    d = math.sqrt(float(a @ a) * float(b @ b))
+    return float(a @ b) / d if d > 0 else 0.0
+
+
+def align(trace: TraceSet, result, signals=None):
+    """Time shift [s] that best aligns the trace with a simulated run.
+
+    The normalised cross-correlation (Pearson coefficient) of each alignment
+    signal with its simulated counterpart is summed over the signals and
+    maximised over shifts ``d`` in ``[-max_shift, max_shift]`` on a grid of
+    ``min(sample period, step)``; around the best lag the shift is refined
+    (within +-1 lag) by least squares of the measured samples against the
+    simulation, each signal weighted by its noise level (:func:`noise_sigma`).
+    Signals with a ``filter`` are compared filtered. The simulation time of a
+    sample is ``t_file - offset - d``.
+
+    Returns
+    -------
+    shift : float
+        [s].
+    at_bound : bool
+        True when the best lag is at the bound of the search (the true shift
+        may lie outside it).
+    """
+    names = tuple(signals or trace.align)
+    if trace.max_shift <= 0:
+        return 0.0, False
+    T = result.meta["cycles"] * result.meta["cycle_time_s"]
+    h = min(trace.sample_period, result.meta["step_s"])
+    lags = int(math.floor(trace.max_shift / h + 1e-9))
+    if lags < 1:
+        return 0.0, False
+    lo = max(0.0, trace.time[0] - trace.offset + lags * h)
+    hi = min(T, trace.time[-1] - trace.offset - lags * h)
+    if hi - lo < 0.25 * T:
+        lo, hi = 0.0, T  # short trace: let the edge values be held
+    tg = np.arange(lo, hi, h)
+    score = np.zeros(2 * lags + 1)
+    filtered = {}
+    for name in names:
+        sig = trace.signals[name]
+        filtered[name] = moving_average(sig.values, filter_samples(sig, trace.sample_period))
+        sim = moving_average(simulated_at(result, name, tg), filter_samples(sig, h))
+        for k, lag in enumerate(range(-lags, lags + 1)):
+            meas = np.interp(tg + trace.offset + lag * h, trace.time, filtered[name])
+            score[k] += _pearson(meas, sim)
+    k = int(np.argmax(score))
+    at_bound = k in (0, 2 * lags)
+    coarse = (k - lags) * h
+    if at_bound:
+        return coarse, True
+    # refine: least squares of the measured samples against the (smooth) simulation, +-1 lag around the peak
+    from scipy.optimize import minimize_scalar
+
+    rows = np.nonzero((trace.time - trace.offset >= lo) & (trace.time - trace.offset <= hi))[0]
+    t_rows = trace.time[rows] - trace.offset
+    parts = [(name, filtered[name][rows], filter_samples(trace.signals[name], trace.sample_period)) for name in names]
+    scales = [max(noise_sigma(trace.signals[name], trace.sample_period) ** 2, 1e-12 * float(np.var(m)), 1e-300)
+              for name, m, _ in parts]
+
+    def cost(d):
+        return sum(float(np.mean((moving_average(simulated_at(result, name, t_rows - d), n) - m) ** 2)) / v
+                   for (name, m, n), v in zip(parts, scales))
+
+    res = minimize_scalar(cost, bounds=(max(coarse - h, -trace.max_shift), min(coarse + h, trace.max_shift)),
+                          method="bounded", options={"xatol": 1e-3 * h})
+    return float(res.x), False
+
+
+# --------------------------------------------------------------------------- comparison
+
+
+def window_indices(trace: TraceSet, shift: float, span: float) -> np.ndarray:
+    """Rows of the trace whose simulation time ``t_file - offset - shift`` lies in ``[0, span]``."""
+    ts = trace.time - trace.offset - shift
+    return np.nonzero((ts >= -1e-12) & (ts <= span + 1e-12))[0]
+
+
+def signal_metrics(measured, simulated):
+    """Errors of ``simulated`` against ``measured`` on the same samples.
+
+    Returns ``rmse``, ``nrmse`` (RMSE / peak-to-peak of the measurement),
+    ``peak_error`` (max abs difference), ``bias`` (mean of simulated -
+    measured), ``measured_rms``; for power also per cycle the energies
+    (trapezoid over the samples of the cycle) and peaks (see :func:`comparison_from_result`).
+    """
+    e = simulated - measured
+    ptp = float(np.ptp(measured))
+    out = {
+        "rmse": float(np.sqrt(np.mean(e**2))),
+        "nrmse": float(np.sqrt(np.mean(e**2)) / ptp) if ptp > 0 else float("nan"),
+        "peak_error": float(np.max(np.abs(e))),
+        "bias": float(np.mean(e)),
+        "measured_rms": float(np.sqrt(np.mean(measured**2))),
+        "samples": int(e.size),
+    }
+    return out
+
+
+@dataclass
+class Comparison:
+    """A trace against the simulation of the same run.
+
+    Attributes
+    ----------
+    trace : TraceSet
+    result : prototype.result.Result
+        The simulated run.
+    shift : float
+        Alignment shift [s] (``t_sim = t_file - offset - shift``).
+    shift_at_bound : bool
+    t : ndarray
+        Simulation time of the compared samples [s].
+    measured, simulated : dict of ndarray
+        Per signal, on those samples [SI]; filtered where the mapping asks for it.
+    measured_raw : dict of ndarray
+        Unfiltered measurement on those samples.
+    metrics : dict
+        Per signal (:func:`signal_metrics`); power signals also carry
+        ``energy`` and ``peak`` per cycle.
+    warnings : list of str
+    """
+
+    trace: TraceSet
+    result: object
+    shift: float
+    shift_at_bound: bool
+    t: np.ndarray
+    measured: dict
+    simulated: dict
+    measured_raw: dict
+    metrics: dict
+    warnings: list
+
+    @property
+    def rig_name(self):
+        return self.result.meta["rig"]
+
+    def to_dict(self) -> dict:
+        tr = self.trace
+        return {
+            "traces": str(tr.mapping_path),
+            "csv": str(tr.csv_path),
+            "source": tr.source,
+            "description": tr.description,
+            "rig": self.result.meta["rig"],
+            "fidelity": self.result.meta["fidelity"],
+            "law": tr.law,
+            "cycles": tr.cycles,
+            "payload_kg": self.result.meta["payload_kg"],
+            "offset_s": tr.offset,
+            "shift_s": self.shift,
+            "shift_at_bound": self.shift_at_bound,
+            "signals": self.metrics,
+            "warnings": list(self.warnings),
+        }
+
+    def format(self) -> str:
+        """Text table of the errors."""
+        tr = self.trace
+        lines = [
+            f"{tr.label} ({tr.source}; {tr.csv_path.name}) on rig '{self.rig_name}' ({self.result.meta['fidelity']}, "
+            f"payload {self.result.meta['payload_kg']:g} kg, {tr.cycles} cycle(s)); "
+            f"alignment shift {self.shift * 1e3:+.4f} ms after offset {tr.offset:g} s",
+            f"  {'signal':16s} {'unit':6s} {'RMSE':>11s} {'NRMSE':>8s} {'peak err':>11s} {'bias':>11s}",
+        ]
+        for name, m in self.metrics.items():
+            f = _display_factor(name)
+            u = _display_unit(name)
+            lines.append(
+                f"  {name:16s} {u:6s} {m['rmse'] * f:11.4g} {m['nrmse']:8.2%} {m['peak_error'] * f:11.4g} "
+                f"{m['bias'] * f:11.4g}" + (f"   (moving average {m['filter_s'] * 1e3:g} ms)" if m.get("filter_s") else "")
+            )
+            for c in m.get("cycles", []):
+                lines.append(
+                    f"  {'':16s} cycle {c['cycle']}: energy measured {c['energy_measured_J']:.4g} J, simulated "
+                    f"{c['energy_simulated_J']:.4g} J ({c['energy_error_rel']:+.2%}); peak measured "
+                    f"{c['peak_measured_W']:.4g} W, simulated {c['peak_simulated_W']:.4g} W ({c['peak_error_rel']:+.2%})"
+                )
+        lines += [f"  warning: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+    def write_csv(self, path):
+        names = list(self.measured)
+        cols = [self.t] + [a for n in names for a in (self.measured[n], self.simulated[n])]
+        header = ",".join(["t_sim [s]"] + [f"{n}_{k} [{SI_UNITS[SIGNALS[n][0]]}]" for n in names
+                                           for k in ("measured", "simulated")])
+        np.savetxt(path, np.column_stack(cols), delimiter=",", header=header, comments="", fmt="%.9g")
+
+    def figure_panels(self) -> list[dict]:
+        """Data of the overlay figure: one dict per signal (i_q, tracking error, grid power first)."""
+        order = ["i_q", "tracking_error", "p_el", "v_dc", "theta"]
+        names = [n for n in order if n in self.measured] + [n for n in self.measured if n not in order]
+        panels = []
+        for n in names:
+            f = _display_factor(n)
+            panel = {
+                "name": n,
+                "label": SIGNALS[n][1],
+                "unit": _display_unit(n),
+                "t": self.t,
+                "measured": self.measured[n] * f,
+                "simulated": self.simulated[n] * f,
+                "measured_raw": None,
+            }
+            if self.metrics[n].get("filter_s"):
+                panel["measured_raw"] = self.measured_raw[n] * f
+                panel["label"] += f" (moving average {self.metrics[n]['filter_s'] * 1e3:g} ms)"
+            panels.append(panel)
+        return panels
+
+
+def _display_factor(name):
+    return 180.0 / math.pi if SIGNALS[name][0] in ("angle", "speed") else 1.0
+
+
+def _display_unit(name):
+    q = SIGNALS[name][0]
+    return {"angle": "deg", "speed": "deg/s"}.get(q, SI_UNITS[q])
+
+
+def sample_run(trace: TraceSet, result, shift: float, rows=None):
+    """Measured and simulated values of every mapped signal on the trace's rows in the window.
+
+    Returns ``t_sim, measured, simulated, measured_raw`` (dicts per signal;
+    filtered where the mapping asks for it, both sides with the same filter).
+    """
+    span = result.meta["cycles"] * result.meta["cycle_time_s"]
+    if rows is None:
+        rows = window_indices(trace, shift, span)
+    t = trace.time[rows] - trace.offset - shift
+    measured, simulated, raw = {}, {}, {}
+    for name, sig in trace.signals.items():
+        m = sig.values[rows]
+        s = simulated_at(result, name, t)
+        n = filter_samples(sig, trace.sample_period)
+        raw[name] = m
+        measured[name] = moving_average(m, n)
+        simulated[name] = moving_average(s, n)
+    return t, measured, simulated, raw
+
+
+_trapz = getattr(np, "trapezoid", None) or getattr(np, "trapz")
+
+
+def _power_cycles(t, meas_raw, sim_raw, meas_f, sim_f, cycle_time, cycles):
+    out = []
+    for c in range(cycles):
+        sel = (t >= c * cycle_time - 1e-12) & (t <= (c + 1) * cycle_time + 1e-12)
+        if np.count_nonzero(sel) < 3:
+            continue
+        em = float(_trapz(meas_raw[sel], t[sel]))
+        es = float(_trapz(sim_raw[sel], t[sel]))
+        pm, ps = float(np.max(meas_f[sel])), float(np.max(sim_f[sel]))
+        out.append({
+            "cycle": c,
+            "energy_measured_J": em,
+            "energy_simulated_J": es,
+            "energy_error_rel": (es - em) / abs(em) if em else float("nan"),
+            "peak_measured_W": pm,
+            "peak_simulated_W": ps,
+            "peak_error_rel": (ps - pm) / abs(pm) if pm else float("nan"),
+        })
+    return out
+
+
+def comparison_from_result(trace: TraceSet, result, shift=None) -> Comparison:
+    """Compare a trace with an already simulated run (aligning it unless ``shift`` is given)."""
+    warnings = []
+    at_bound = False
+    if shift is None:
+        shift, at_bound = align(trace, result)
+        if at_bound:
+            warnings.append(
+                f"the alignment hit its bound of +-{trace.max_shift:g} s ([time] max_shift in {trace.mapping_path}): "
+                "the offset may be wrong"
+            )
+    T = result.meta["cycle_time_s"]
+    t, meas, sim, raw = sample_run(trace, result, shift)
+    if t.size < 3:
+        raise TraceError(f"{trace.csv_path}: no samples inside the simulated span after the time offset")
+    metrics = {}
+    for name in meas:
+        sig = trace.signals[name]
+        n = filter_samples(sig, trace.sample_period)
+        core = slice(n // 2, t.size - n // 2) if n > 1 and t.size > 2 * n else slice(None)
+        m = signal_metrics(meas[name][core], sim[name][core])  # filtered: where the whole window is inside
+        if sig.filter_window:
+            m["filter_s"] = sig.filter_window
+        if SIGNALS[name][0] == "power":
+            sim_raw = simulated_at(result, name, t)
+            m["cycles"] = _power_cycles(t, raw[name], sim_raw, meas[name], sim[name], T, result.meta["cycles"])
+        metrics[name] = m
+    return Comparison(trace=trace, result=result, shift=float(shift), shift_at_bound=at_bound, t=t, measured=meas,
+                      simulated=sim, measured_raw=raw, metrics=metrics, warnings=warnings)
+
+
+def run_simulation(rig, trace: TraceSet, fidelity="multibody", step=125e-6, substeps=2, check_stability=True,
+                   overrides=None):
+    """Simulate the run of a trace set on ``rig`` (under the run's conditions); returns the Result."""
+    from .simulation import Simulation
+
+    run_rig = trace.rig_for(rig)
+    cam = trace.cam_for(run_rig)
+    trace.check_covers(cam.cycle_time)
+    sim = Simulation(run_rig, cam, fidelity=fidelity, step=step, substeps=substeps, check_stability=check_stability)
+    try:
+        return sim.run(trace.cycles, overrides=overrides)
+    finally:
+        sim.close()
+
+
+def compare(rig, trace, fidelity="multibody", step=125e-6, substeps=2, check_stability=True, shift=None) -> Comparison:
+    """Simulate the run of a trace set on ``rig`` and compare.
+
+    Parameters
+    ----------
+    rig : Rig, str or Path
+    trace : TraceSet, str or Path
+        A loaded trace set or a mapping file.
+    fidelity : {'multibody', 'reduced'}
+    shift : float, optional
+        Alignment shift [s]; default: found by :func:`align`.
+    """
+    if not isinstance(trace, TraceSet):
+        trace = load_traces(trace)
+    result = run_simulation(rig, trace, fidelity=fidelity, step=step, substeps=substeps,
+                            check_stability=check_stability)
+    return comparison_from_result(trace, result, shift=shift)
+
+
+__all__ = [
+    "TraceError", "SIGNALS", "UNITS", "Table", "Signal", "TraceSet", "Comparison", "read_table", "load_traces",
+    "simulated_at", "moving_average", "estimate_noise", "align", "sample_run", "comparison_from_result",
+    "run_simulation", "compare", "signal_metrics", "unit_factor", "window_indices",
+]
