@@ -122,6 +122,29 @@ def build_parser():
     p.add_argument("--retry-failed", action="store_true", help="run the cases recorded as failed again")
     p.add_argument("--timeseries", action="store_true", help="also store every case's time series")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p = sub.add_parser("validate", help="compare recorded traces with the simulation of the same run (errors, figures)")
+    _add_rig(p)
+    p.add_argument("--traces", required=True, nargs="+", metavar="MAP.toml", help="mapping file(s) of recorded traces")
+    p.add_argument("--fidelity", choices=("multibody", "reduced"), default="multibody")
+    p.add_argument("--no-figures", action="store_true", help="skip the overlay figures")
+    p.add_argument("--out", required=True, metavar="DIR")
+
+    p = sub.add_parser("identify", help="identify rig parameters from recorded traces; writes an identified rig file")
+    _add_rig(p)
+    p.add_argument("--traces", required=True, nargs="+", metavar="MAP.toml", help="mapping file(s) of recorded runs")
+    p.add_argument("--params", required=True, metavar="LIST",
+                   help="comma-separated parameters: short names (mu_s, v_s, mu_c, v_c, R_c, R_inv, K_igbt, P_li, "
+                        "J_rotor, K_t, R ...) or rig keys (friction.slider_coulomb ...)")
+    p.add_argument("--initial", default="", metavar="NAME=VALUE,...", help="start values instead of the rig's")
+    p.add_argument("--bounds", default="", metavar="NAME=LO:HI,...", help="bounds (default: the rig's allowed range)")
+    p.add_argument("--fidelity", choices=("multibody", "reduced"), default="reduced")
+    p.add_argument("--no-fit-shift", action="store_true", help="keep each run's time alignment from the cross-correlation")
+    p.add_argument("--no-reweight", action="store_true", help="weight by the noise level only (no second pass)")
+    p.add_argument("--max-evaluations", type=_positive_int, default=60, metavar="N",
+                   help="iteration budget of each least-squares pass (default 60)")
+    p.add_argument("--no-figures", action="store_true", help="skip the overlay figures")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--out", required=True, metavar="DIR")
     return parser
 
 
@@ -402,6 +425,67 @@ def _cmd_batch(args):
     return 0 if report.ok else 1
 
 
+def _unique_labels(traces):
+    labels, seen = [], {}
+    for t in traces:
+        base = t.label
+        seen[base] = seen.get(base, 0) + 1
+        labels.append(base if seen[base] == 1 else f"{base}_{seen[base]}")
+    return labels
+
+
+def _cmd_validate(args):
+    from .rig import load_rig
+    from .traces import compare, load_traces
+
+    rig = load_rig(args.rig)
+    traces = [load_traces(m) for m in args.traces]
+    comparisons = []
+    for t in traces:
+        print(f"simulating {t.label} ({t.source}) on rig '{rig.name}' ({args.fidelity}) ...", file=sys.stderr)
+        comparisons.append(compare(rig, t, fidelity=args.fidelity))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    labels = _unique_labels(traces)
+    for c, label in zip(comparisons, labels):
+        c.write_csv(out / f"aligned_{label}.csv")
+        if not args.no_figures:
+            from . import plots
+
+            plots.trace_overlay_figure(
+                c.figure_panels(), out / f"overlay_{label}.png",
+                title=f"{label} ({c.trace.source}) against rig '{rig.name}', {args.fidelity}")
+    doc = {"rig": rig.name, "rig_file": str(rig.path) if rig.path else None, "fidelity": args.fidelity,
+           "runs": [dict(c.to_dict(), label=label) for c, label in zip(comparisons, labels)]}
+    (out / "validation.json").write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n")
+    for c in comparisons:
+        print(c.format())
+    print(f"wrote {out / 'validation.json'}, aligned_*.csv" + ("" if args.no_figures else " and overlay_*.png"))
+    return 0
+
+
+def _cmd_identify(args):
+    from . import identify as idf
+    from .rig import load_rig
+    from .traces import load_traces
+
+    rig = load_rig(args.rig)
+    keys = idf.parse_parameter_list(args.params)
+    initial = idf.parse_assignments(args.initial, "--initial")
+    bounds = idf.parse_assignments(args.bounds, "--bounds", ranged=True)
+    traces = [load_traces(m) for m in args.traces]
+    say = None if args.quiet else (lambda text: print(text, file=sys.stderr))
+    ident = idf.identify(rig, traces, keys, fidelity=args.fidelity, initial=initial, bounds=bounds,
+                         fit_shift=not args.no_fit_shift, reweight=not args.no_reweight,
+                         max_nfev=args.max_evaluations, progress=say)
+    written = idf.save(ident, args.out, figures=not args.no_figures)
+    print(ident.format_report())
+    print(f"wrote {written['rig']}, {written['json']}, {written['report']}"
+          + ("" if args.no_figures else " and overlay_*.png"))
+    print(f"use it: prototype simulate --rig {written['rig']} --out DIR")
+    return 0
+
+
 _COMMANDS = {
     "study": _cmd_study,
     "simulate": _cmd_simulate,
@@ -411,6 +495,8 @@ _COMMANDS = {
     "jred": _cmd_jred,
     "optimize": _cmd_optimize,
     "batch": _cmd_batch,
+    "validate": _cmd_validate,
+    "identify": _cmd_identify,
 }
 
 
