@@ -579,29 +579,25 @@ class CamProblem:
                 hi.extend([max(law.q_start, law.q_end) / self.stroke + 0.5] * law.n_free)
         return np.array(lo), np.array(hi)
 
-    def least_violation(self, start_index=None):
-        """(x, cost) of the simulated non-probe evaluation with the smallest limit violation."""
-        best = None
+    def _evaluations(self, start_index=None):
+        """The simulated, non-probe, successful evaluations of this stage (and start)."""
         for h in self.history:
             if h["stage"] != self.stage or h["probe"] or h["error"] is not None:
                 continue
             if start_index is not None and h["start"] != start_index:
                 continue
-            if best is None or h["max_violation"] < best[2]:
-                best = (np.array(h["x"]), h["cost"], h["max_violation"])
-        return best[:2]
+            yield h
+
+    def least_violation(self, start_index=None):
+        """(x, cost) of the simulated non-probe evaluation with the smallest limit violation."""
+        best = min(self._evaluations(start_index), key=lambda h: h["max_violation"], default=None)
+        return None if best is None else (np.array(best["x"]), best["cost"])
 
     def best_feasible(self, start_index=None):
         """(x, cost) of the lowest-cost feasible non-probe evaluation of this stage (and start)."""
-        best = None
-        for h in self.history:
-            if h["stage"] != self.stage or h["probe"] or h["error"] is not None:
-                continue
-            if start_index is not None and h["start"] != start_index:
-                continue
-            if h["max_violation"] <= FEASIBILITY_TOL and (best is None or h["cost"] < best[1]):
-                best = (np.array(h["x"]), h["cost"])
-        return best
+        feasible = (h for h in self._evaluations(start_index) if h["max_violation"] <= FEASIBILITY_TOL)
+        best = min(feasible, key=lambda h: h["cost"], default=None)
+        return None if best is None else (np.array(best["x"]), best["cost"])
 
 
 # --------------------------------------------------------------------------- helpers
