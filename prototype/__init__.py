@@ -13,19 +13,43 @@ import sys as _sys
 from pathlib import Path as _Path
 
 
+#: modules holding numba-compiled kernels (their sources key the numba cache)
+_KERNEL_SOURCES = ("mechanism/kinematics.py", "drivetrain/motor.py", "drivetrain/controller.py", "drivetrain/drive.py",
+                   "drivetrain/train.py", "drivetrain/stability.py", "simulation.py")
+#: modules that do not change computed results (left out of the model digest)
+_NON_MODEL_SOURCES = ("cli.py", "plots.py", "batch.py", "store.py", "traces.py", "identify.py", "__init__.py")
+
+
+def source_digest(scope="model"):
+    """Hash of the package sources that decide the results.
+
+    ``scope="kernels"``: the modules with compiled kernels (keys the numba
+    cache); ``"model"``: every module that computes results (the batch store
+    keys cases with it, so that changed physics is never taken as finished).
+    """
+    root = _Path(__file__).parent
+    if scope == "kernels":
+        paths = [root / p for p in _KERNEL_SOURCES]
+    else:
+        paths = [p for p in root.rglob("*.py") if str(p.relative_to(root)) not in _NON_MODEL_SOURCES]
+        paths += sorted((root / "rigs").glob("*.toml"))
+    digest = _hashlib.sha1()
+    for path in sorted(paths):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def _numba_cache_dir():
-    """A numba cache folder keyed by the package sources.
+    """A numba cache folder keyed by the kernel sources.
 
     numba's on-disk cache (``cache=True``) is not invalidated when a compiled
     function's callee in another module changes, so a stale kernel could
-    survive an update. Keying the folder by a hash of every source file of the
-    package makes each version compile its own kernels once.
+    survive an update. Keying the folder by a hash of the modules that hold
+    kernels makes each version of them compile once.
     """
-    digest = _hashlib.sha1()
-    for path in sorted(_Path(__file__).parent.rglob("*.py")):
-        digest.update(path.read_bytes())
     base = _Path(_os.environ.get("XDG_CACHE_HOME", _Path.home() / ".cache"))
-    return str(base / "prototype-numba" / digest.hexdigest()[:16])
+    return str(base / "prototype-numba" / source_digest("kernels"))
 
 
 if "numba" not in _sys.modules and "NUMBA_CACHE_DIR" not in _os.environ:

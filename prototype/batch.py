@@ -11,8 +11,10 @@ describes one; ``prototype batch BATCH.toml --store PATH.db`` runs it.
 Each case is keyed by :func:`case_id`, the sha256 of the canonical JSON of its
 full inputs: the resolved rig (every parameter, resolved body properties
 included), the overrides, the law (the cam as :meth:`Cam.to_dict`) or the
-optimisation request, fidelity, cycles, step, sub-steps, stability check and
-the project version. The parent process resolves the cases, registers them in
+optimisation request, fidelity, cycles, step, sub-steps, stability check, the
+project version and a digest of the model's source files
+(:func:`prototype.source_digest`: a changed model is never taken as
+finished). The parent process resolves the cases, registers them in
 the store (:class:`prototype.store.CaseStore`) and writes each outcome in one
 transaction as it arrives; workers only compute. Running the same batch again
 skips finished cases, so a killed run (even ``kill -9``) loses only the cases
@@ -650,7 +652,7 @@ class _Resolver:
         return self._laws[key], key
 
     def resolve(self, case: Case, index: int) -> ResolvedCase:
-        from . import __version__
+        from . import __version__, source_digest
 
         where = f"case {index + 1}" + (f" ({case.label})" if case.label else "")
         try:
@@ -693,6 +695,7 @@ class _Resolver:
             "substeps": int(case.substeps),
             "check_stability": bool(case.check_stability),
             "project_version": __version__,
+            "model_source": source_digest("model"),
         }
         rig_source = case.rig.name if hasattr(case.rig, "to_flat_dict") else os.fspath(case.rig)
         label = case.label or _label(overrides) or "base"
