@@ -7,6 +7,7 @@ The public API, a handful of names::
     result = sim.run(cycles=2)
     result.summary()["grid_energy_J"]
 """
+import functools as _functools
 import hashlib as _hashlib
 import os as _os
 import sys as _sys
@@ -20,6 +21,7 @@ _KERNEL_SOURCES = ("mechanism/kinematics.py", "drivetrain/motor.py", "drivetrain
 _NON_MODEL_SOURCES = ("cli.py", "plots.py", "batch.py", "store.py", "traces.py", "identify.py", "__init__.py")
 
 
+@_functools.lru_cache(maxsize=None)
 def source_digest(scope="model"):
     """Hash of the package sources that decide the results.
 

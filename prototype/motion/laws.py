@@ -36,7 +36,6 @@ import numbers
 from typing import Any, Mapping
 
 import numpy as np
-from scipy.interpolate import BSpline, PPoly
 
 from prototype.errors import LawError
 
@@ -354,6 +353,8 @@ def _knots(n: int, degree: int) -> np.ndarray:
 def _basis_values(knots: np.ndarray, degree: int, s: np.ndarray, derivative: int) -> np.ndarray:
     """All B-spline basis functions (columns) or their derivatives at ``s``."""
     n_coef = len(knots) - degree - 1
+    from scipy.interpolate import BSpline  # lazy: scipy.interpolate costs 0.3 s to import
+
     basis = BSpline(knots, np.eye(n_coef), degree, extrapolate=True)
     if derivative:
         basis = basis.derivative(derivative)
@@ -448,6 +449,8 @@ class BreakpointSpline(_PointToPoint):
         self._set("_degree", degree)
         self._set("_q_red", q_red)
         coefficients = _coefficient_map(n, degree) @ np.concatenate([[q0, qn], q_red])
+        from scipy.interpolate import BSpline
+
         spline = BSpline(_knots(n, degree), coefficients, degree, extrapolate=True)
         self._set("_splines", (spline,) + tuple(spline.derivative(d) for d in (1, 2, 3)))
 
@@ -595,10 +598,12 @@ class BreakpointSpline(_PointToPoint):
         b0 = full[:, 0] * self._q0 + full[:, 1] * self._qn
         return full[:, 2:].copy(), b0
 
-    def to_ppoly(self) -> PPoly:
+    def to_ppoly(self):
         """The law as a piecewise polynomial in local time t [s] (one piece per subinterval)."""
         spline = self._splines[0]
         T = self._duration
+        from scipy.interpolate import BSpline, PPoly
+
         scaled = BSpline(spline.t * T, spline.c, spline.k, extrapolate=False)
         return PPoly.from_spline(scaled)
 
