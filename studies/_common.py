@@ -50,6 +50,62 @@ def optimised(rig, cost, spline="cubic", breakpoints=10, quick=False, starts=Non
     return _MEMO[key]
 
 
+class _Stored:
+    """What a study needs of an optimisation that ran as a batch case (an OptimizeResult look-alike)."""
+
+    def __init__(self, case):
+        from prototype.motion.cam import Cam
+
+        m = case["metrics"] or {}
+        info = m.get("optimize", {})
+        self.optimal = {k: v for k, v in m.items() if k not in ("initial", "optimize")}
+        self.initial = m.get("initial")
+        self.success = bool(info.get("success", False))
+        self.nit = info.get("nit")
+        self.nfev = info.get("nfev")
+        self.cam = Cam.from_dict(case["output_law"]) if case.get("output_law") else None
+
+
+def prefetch(rig, requests, quick=False, workers=None, scheduler=None, store=None):
+    """Run many optimisations as one batch (local worker processes or a Dask cluster) into the memo.
+
+    ``requests``: ``(cost, spline, breakpoints, overrides)`` tuples. Without
+    ``workers`` and ``scheduler`` nothing happens (the studies then optimise in
+    their own process, one after the other). The batch store (``store``, a path)
+    makes the study resumable: finished optimisations are not run again.
+    """
+    if workers is None and scheduler is None:
+        return
+    import tempfile
+    from pathlib import Path
+
+    from prototype.batch import Batch, Case, run_batch
+    from prototype.store import CaseStore
+
+    settings = QUICK if quick else FULL
+    cases, keys = [], []
+    rig_obj = load_rig(rig)
+    for cost, spline, n, overrides in requests:
+        starts = 1 if quick or cost in ("energy", "torque_rms") else 3
+        request = dict(cost=cost, spline=str(spline), breakpoints=n, starts=starts, **settings)
+        cases.append(Case(rig=rig, overrides=dict(overrides or {}), optimize=request,
+                          label=f"{cost} {spline} n={n} {overrides or ''}".strip()))
+        r = rig_obj.with_overrides(overrides) if overrides else rig_obj
+        keys.append(json.dumps([r.to_flat_dict(), cost, str(spline), n, quick, starts], sort_keys=True, default=str))
+    tmp = None
+    if store is None:
+        tmp = tempfile.TemporaryDirectory()
+        store = Path(tmp.name) / "study.db"
+    batch = Batch("study", cases)
+    run_batch(batch, store, workers=workers or None, scheduler=scheduler, progress=True)
+    rows = CaseStore(store).cases("study")
+    for key, row in zip(keys, rows):
+        if row["status"] == "done":
+            _MEMO[key] = _Stored(row)
+    if tmp is not None:
+        tmp.cleanup()
+
+
 def evaluate(rig, cam=None, fidelity="multibody", overrides=None, cycles=1):
     """First-cycle metrics (summary dict) of a cam on a rig (default: the rig's Poly5 cycle)."""
     rig_obj = load_rig(rig)

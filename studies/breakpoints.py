@@ -20,11 +20,13 @@ import _common  # noqa: E402
 from prototype import plots  # noqa: E402
 
 
-def main(out_dir, quick=False, rig="paper"):
+def main(out_dir, quick=False, rig="paper", workers=None, scheduler=None):
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ns = (5, 8) if quick else (5, 8, 10, 12)
     splines = ("cubic", "quintic")
+    _common.prefetch(rig, [(c, s, n, None) for s in splines for n in ns for c in ("energy", "peak_power")], quick,
+                     workers, scheduler, store=out / "breakpoints.db")
     poly5 = _common.evaluate(rig, fidelity="reduced" if quick else "multibody")
     rows = []
     for spline in splines:

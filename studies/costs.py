@@ -20,9 +20,10 @@ from prototype import plots  # noqa: E402
 COSTS = ("energy", "peak_power", "torque_rms", "torque_peak")
 
 
-def laws(rig="paper", quick=False):
+def laws(rig="paper", quick=False, workers=None, scheduler=None, store=None):
     """``{label: summary}`` for Poly5 and the four optima (shared with the losses study)."""
     n = 5 if quick else 10
+    _common.prefetch(rig, [(c, "cubic", n, None) for c in COSTS], quick, workers, scheduler, store=store)
     out = {"Poly5": _common.evaluate(rig, fidelity="reduced" if quick else "multibody")}
     for cost in COSTS:
         res = _common.optimised(rig, cost, "cubic", n, quick)
@@ -30,10 +31,10 @@ def laws(rig="paper", quick=False):
     return out
 
 
-def main(out_dir, quick=False, rig="paper"):
+def main(out_dir, quick=False, rig="paper", workers=None, scheduler=None):
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summaries = laws(rig, quick)
+    summaries = laws(rig, quick, workers, scheduler, store=out / "costs.db")
     ref = summaries["Poly5"]
     rows = [(label, s["grid_energy_J"], _common.pct(s["grid_energy_J"], ref["grid_energy_J"]), s["peak_grid_power_W"],
              _common.pct(s["peak_grid_power_W"], ref["peak_grid_power_W"]), s["max_tracking_error_deg"],

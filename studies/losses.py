@@ -21,10 +21,10 @@ from prototype import plots  # noqa: E402
 TERMS = ("friction", "copper", "iron", "switching", "conduction", "load_independent", "drain_resistor")
 
 
-def main(out_dir, quick=False, rig="paper"):
+def main(out_dir, quick=False, rig="paper", workers=None, scheduler=None):
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summaries = cost_study.laws(rig, quick)
+    summaries = cost_study.laws(rig, quick, workers, scheduler, store=out / "losses.db")
     ref = summaries["Poly5"]["losses_J"]
     rows = []
     for label, s in summaries.items():

@@ -34,11 +34,13 @@ def corners(rig, level=LEVEL):
     return out
 
 
-def main(out_dir, quick=False, rig="paper"):
+def main(out_dir, quick=False, rig="paper", workers=None, scheduler=None):
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     n = 5 if quick else 10
     fid = "reduced" if quick else "multibody"
+    _common.prefetch(rig, [("energy", "cubic", n, None)] + [("energy", "cubic", n, ov) for _, ov in corners(rig)],
+                     quick, workers, scheduler, store=out / "robustness.db")
     nominal = _common.optimised(rig, "energy", "cubic", n, quick)
     nominal_cam = nominal.cam
     rows = []

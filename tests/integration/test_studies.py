@@ -50,3 +50,31 @@ def test_payload_study_physics(tmp_path):
     # a heavier slider needs more current, more energy and follows less closely
     assert m1 > m0 and ipk1 > ipk0 and irms1 > irms0 and E1 > E0 and P1 > P0 and e1 > e0
     assert (tmp_path / "payload.md").read_text().count("|") > 10
+
+
+def _table(path):
+    import numpy as np
+
+    lines = path.read_text().splitlines()[1:]
+    return np.array([[float(x) for x in line.split(",")[3:]] for line in lines])
+
+
+def test_study_with_workers_matches_in_process(tmp_path):
+    """--workers runs the optimisations as a batch (worker processes, resumable store): same table.
+
+    Same to 1e-8 relative, not bit for bit: the workers run single-threaded BLAS, the test process
+    may not, and SLSQP's linear algebra then rounds differently (measured: 1e-10 relative).
+    """
+    import numpy as np
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert cli_main(["study", "robustness", "--quick", "--out", str(a)]) == 0
+    assert cli_main(["study", "robustness", "--quick", "--workers", "2", "--out", str(b)]) == 0
+    ta, tb = _table(a / "robustness.csv"), _table(b / "robustness.csv")
+    np.testing.assert_allclose(tb[:, :3], ta[:, :3], rtol=1e-8)  # energies [J]
+    np.testing.assert_allclose(tb[:, 3:], ta[:, 3:], atol=1e-5)  # differences of them [%]
+    assert (b / "robustness.db").exists()
+    first = (b / "robustness.csv").read_text()
+    # a second run resumes from the store: nothing is optimised again, the table is bit-identical
+    assert cli_main(["study", "robustness", "--quick", "--workers", "2", "--out", str(b)]) == 0
+    assert (b / "robustness.csv").read_text() == first
