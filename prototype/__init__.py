@@ -65,7 +65,8 @@ from .rig import Rig, load_rig
 
 __version__ = "0.1.0"
 
-__all__ = ["PrototypeError", "Rig", "load_rig", "Simulation", "Result", "reference_cycle", "Cam", "__version__"]
+__all__ = ["PrototypeError", "Rig", "load_rig", "Simulation", "Result", "reference_cycle", "Cam", "source_digest",
+           "__version__"]
 
 
 def __getattr__(name):  # lazy: importing the package does not compile numba kernels or load Exudyn
