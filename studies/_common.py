@@ -91,7 +91,13 @@ def prefetch(rig, requests, quick=False, workers=None, scheduler=None, store=Non
         cases.append(Case(rig=rig, overrides=dict(overrides or {}), optimize=request,
                           label=f"{cost} {spline} n={n} {overrides or ''}".strip()))
         r = rig_obj.with_overrides(overrides) if overrides else rig_obj
-        keys.append(json.dumps([r.to_flat_dict(), cost, str(spline), n, quick, starts], sort_keys=True, default=str))
+        key = json.dumps([r.to_flat_dict(), cost, str(spline), n, quick, starts], sort_keys=True, default=str)
+        if key in _MEMO:  # already optimised by another study of this run
+            cases.pop()
+            continue
+        keys.append(key)
+    if not cases:
+        return
     tmp = None
     if store is None:
         tmp = tempfile.TemporaryDirectory()
