@@ -65,10 +65,18 @@ def test_study_with_workers_matches_in_process(tmp_path):
     Same to 1e-8 relative, not bit for bit: the workers run single-threaded BLAS, the test process
     may not, and SLSQP's linear algebra then rounds differently (measured: 1e-10 relative).
     """
+    import sys
+
     import numpy as np
 
+    def forget():  # the studies memoise optima in-process: start each run afresh
+        if "_common" in sys.modules:
+            sys.modules["_common"]._MEMO.clear()
+
     a, b = tmp_path / "a", tmp_path / "b"
+    forget()
     assert cli_main(["study", "robustness", "--quick", "--out", str(a)]) == 0
+    forget()
     assert cli_main(["study", "robustness", "--quick", "--workers", "2", "--out", str(b)]) == 0
     ta, tb = _table(a / "robustness.csv"), _table(b / "robustness.csv")
     np.testing.assert_allclose(tb[:, :3], ta[:, :3], rtol=1e-8)  # energies [J]
@@ -76,5 +84,6 @@ def test_study_with_workers_matches_in_process(tmp_path):
     assert (b / "robustness.db").exists()
     first = (b / "robustness.csv").read_text()
     # a second run resumes from the store: nothing is optimised again, the table is bit-identical
+    forget()
     assert cli_main(["study", "robustness", "--quick", "--workers", "2", "--out", str(b)]) == 0
     assert (b / "robustness.csv").read_text() == first
