@@ -56,10 +56,7 @@ from typing import Any, Mapping, Sequence
 
 from .errors import PrototypeError, RigError
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from .tomlfile import load_toml
 
 __all__ = ["Case", "Batch", "BatchReport", "BatchRunner", "BatchError", "run_batch", "load_batch", "batch_from_dict",
            "grid", "factorial", "factorial_design", "case_inputs", "case_id", "resolve"]
@@ -271,15 +268,7 @@ def load_batch(path) -> Batch:
         message names the file and the key).
     """
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise BatchError(f"batch file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise BatchError(f"batch file {str(path)!r}: not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise BatchError(f"batch file {str(path)!r}: cannot be read ({exc.strerror})") from None
+    data = load_toml(path, BatchError, "batch file")
     return batch_from_dict(data, base_dir=path.parent, source=str(path), default_name=path.stem)
 
 

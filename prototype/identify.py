@@ -48,7 +48,6 @@ import json
 import math
 import os
 import re
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,10 +57,7 @@ import numpy as np
 from . import traces as trc
 from .errors import PrototypeError, RigError, SimulationError
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from . import tomlfile as tomllib
 
 
 class IdentificationError(PrototypeError):

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -26,10 +25,7 @@ import numpy as np
 
 from .errors import MeshError, RigError
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from .tomlfile import load_toml
 
 RIGS_DIR = Path(__file__).parent / "rigs"
 
@@ -437,14 +433,7 @@ def load_rig(name_or_path="paper") -> Rig:
     if isinstance(name_or_path, Rig):
         return name_or_path
     path = _resolve_path(name_or_path)
-    src = str(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise RigError(f"{src}: not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise RigError(f"{src}: cannot be read: {exc.strerror}") from None
+    data = load_toml(path, RigError, "rig file")
     return rig_from_dict(data, path)
 
 

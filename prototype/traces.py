@@ -73,7 +73,6 @@ of a motion out of standstill.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -81,10 +80,7 @@ import numpy as np
 
 from .errors import LawError, PrototypeError, RigError
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from .tomlfile import load_toml
 
 
 class TraceError(PrototypeError):
@@ -572,15 +568,7 @@ def load_traces(mapping_path) -> TraceSet:
     """
     mpath = Path(mapping_path)
     src = str(mpath)
-    try:
-        with open(mpath, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise TraceError(f"mapping file {src!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise TraceError(f"{src}: not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise TraceError(f"{src}: cannot be read: {exc.strerror}") from None
+    data = load_toml(mpath, TraceError, "mapping file")
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise TraceError(f"{src}: key '{unknown[0]}': unknown key or table; allowed: {', '.join(sorted(_TOP_KEYS))}")
