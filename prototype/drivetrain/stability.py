@@ -35,16 +35,26 @@ MARGINAL = 1.0 + 1e-9
 
 
 @njit(cache=True)
-def _period_map(s, m, q, theta, omega, inertia, n_steps, n_sub, lock_speed, zeros):
-    """Advance the linear plant over ``n_steps`` mechanical steps; returns theta, omega."""
+def _linear_plant(s, m, q, theta, omega, inertia, n_steps, n_sub, lock_speed, ref_theta, ref_omega, out):
+    """Advance the drive train on a rigid crank of constant inertia over ``n_steps`` steps.
+
+    The crank obeys ``J theta'' = tau`` (integrated exactly, ``tau`` constant
+    over a step) unless ``lock_speed``. Row ``j`` of ``out`` (if it has rows)
+    gets ``i_q``, ``omega`` and ``theta`` at the end of step ``j``. Returns the
+    final ``theta``, ``omega``.
+    """
     dummy = np.zeros((1, tr.N_L))
     h = n_sub * q[tr.Q_DT]
-    for _ in range(n_steps):
-        tau = tr.advance(s, m, q, theta, omega, omega, zeros, zeros, n_sub, dummy, -1)
+    record = out.shape[0] > 0
+    for j in range(n_steps):
+        tau = tr.advance(s, m, q, theta, omega, omega, ref_theta, ref_omega, n_sub, dummy, -1)
         if not lock_speed:
-            # exact integration of J theta'' = tau over the step (tau constant)
             theta = theta + omega * h + 0.5 * tau / inertia * h * h
             omega = omega + tau / inertia * h
+        if record:
+            out[j, 0] = mot.terminal_currents(s[tr.S_IDM], s[tr.S_IQM], s[tr.S_VD], s[tr.S_VQ], m)[1]
+            out[j, 1] = omega
+            out[j, 2] = theta
     return theta, omega
 
 
@@ -95,6 +105,7 @@ def loop_matrix(m, q, loop, inertia, n_sub):
     dyn, mech = _STATES[loop]
     n = len(dyn) + len(mech)
     zeros = np.zeros(n_p * n_steps + n_p + 1)
+    no_rows = np.zeros((0, 3))
     mat = np.zeros((n, n))
     for col in range(n):
         s = tr.default_state(q[tr.Q_CAP], q[tr.Q_VUP])
@@ -103,11 +114,22 @@ def loop_matrix(m, q, loop, inertia, n_sub):
             s[dyn[col]] = 1.0
         else:
             x[mech[col - len(dyn)]] = 1.0
-        theta, omega = _period_map(s, m, q, x["theta"], x["omega"], inertia, n_steps, n_sub, lock, zeros)
+        theta, omega = _linear_plant(s, m, q, x["theta"], x["omega"], inertia, n_steps, n_sub, lock, zeros, zeros,
+                                     no_rows)
         mat[: len(dyn), col] = s[list(dyn)]
         for i, name in enumerate(mech):
             mat[len(dyn) + i, col] = theta if name == "theta" else omega
     return mat
+
+
+def dynamics_key(m, q):
+    """What the loops' linear dynamics depend on: the motor and the gains, periods and sub-step.
+
+    :func:`loop_matrix` switches limits off and holds the bus, so the drive's
+    loss factors, bus data and current limit do not enter; a cache keyed by
+    this does not redo the check when only those (or friction) change.
+    """
+    return m.tobytes() + q[: tr.Q_DT + 1].tobytes()
 
 
 def check_loops(m, q, inertias, n_sub):
@@ -118,22 +140,6 @@ def check_loops(m, q, inertias, n_sub):
         rho = np.array([np.max(np.abs(np.linalg.eigvals(loop_matrix(m, q, loop, j, n_sub)))) for j in inertias])
         out.append(LoopStability(loop, inertias, rho))
     return out
-
-
-@njit(cache=True)
-def _step_loop(s, m, q, inertia, n_steps, n_sub, lock_speed, ref_theta, ref_omega, out):
-    dummy = np.zeros((1, tr.N_L))
-    h = n_sub * q[tr.Q_DT]
-    theta = 0.0
-    omega = 0.0
-    for j in range(n_steps):
-        tau = tr.advance(s, m, q, theta, omega, omega, ref_theta, ref_omega, n_sub, dummy, -1)
-        if not lock_speed:
-            theta = theta + omega * h + 0.5 * tau / inertia * h * h
-            omega = omega + tau / inertia * h
-        out[j, 0] = mot.terminal_currents(s[tr.S_IDM], s[tr.S_IQM], s[tr.S_VD], s[tr.S_VQ], m)[1]
-        out[j, 1] = omega
-        out[j, 2] = theta
 
 
 def step_response(m, q, loop, inertia, n_sub, duration, amplitude):
@@ -162,6 +168,6 @@ def step_response(m, q, loop, inertia, n_sub, duration, amplitude):
     ref_omega = np.zeros(n_k)
     out = np.zeros((n_steps, 3))
     s = tr.default_state(q[tr.Q_CAP], q[tr.Q_VUP])
-    _step_loop(s, m, q, inertia, n_steps, n_sub, loop == "current", ref_theta, ref_omega, out)
+    _linear_plant(s, m, q, 0.0, 0.0, inertia, n_steps, n_sub, loop == "current", ref_theta, ref_omega, out)
     col = {"current": 0, "velocity": 1, "position": 2}[loop]
     return (np.arange(n_steps) + 1) * h, out[:, col].copy()

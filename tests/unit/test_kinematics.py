@@ -303,3 +303,19 @@ def test_e8_power_balance_along_a_motion(p):
 def test_static_torque_is_potential_gradient(p):
     tau = kin.inverse_dynamics_torque(THETA, 0.0, 0.0, p)
     np.testing.assert_allclose(tau, kin.potential_energy(THETA, p)[1], rtol=0, atol=1e-15)
+
+
+def test_fused_terms_equal_the_tested_functions(p):
+    """The compiled loops use `dynamics_terms` (the same formulas with shared trigonometry, kept
+    separate for speed: composing the functions above made the reduced cycle 2x slower). It must
+    equal them; tolerance: rounding (1e-12 relative)."""
+    rng = np.random.default_rng(1)
+    theta = rng.uniform(-7.0, 7.0, 50)
+    omega = rng.uniform(-30.0, 30.0, 50)
+    for th, w in zip(theta, omega):
+        j, dj, dwp, tau_f, wp = kin.dynamics_terms(th, w, p)
+        j_ref, dj_ref = kin.reduced_inertia(th, p)
+        wp_ref, dwp_ref = kin.potential_energy(th, p)
+        tau_ref = kin.friction_torque(th, w, p)
+        np.testing.assert_allclose([j, dj, dwp, tau_f, wp], [j_ref, dj_ref, dwp_ref, tau_ref, wp_ref],
+                                   rtol=1e-12, atol=1e-14)

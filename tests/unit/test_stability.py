@@ -13,7 +13,7 @@ are built independently, by hand, as linear discrete-time systems:
 * forward-Euler PI laws with a one-sample computation delay;
 * (velocity loop) a rigid rotor of constant inertia, the torque ``K_t i_qm``
   averaged over each mechanical step (exact integral of the ZOH solution),
-  the speed seen by the back-EMF held over the step as in ``_period_map``.
+  the speed seen by the back-EMF held over the step as in ``_linear_plant``.
 
 At standstill with ``L_d = L_q`` the d axis is decoupled from the q axis and
 obeys the same current loop, so its eigenvalues repeat those of the q-axis
