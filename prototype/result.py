@@ -106,10 +106,13 @@ class Result:
 
     # ------------------------------------------------------------------ building
     @classmethod
-    def from_run(cls, rig, cam, fidelity, cycles, step, substeps, log, mech, p, state):
+    def from_run(cls, rig, cam, fidelity, cycles, step, substeps, log, mech, p, state, reference=None):
+        """Build from a run's logs; ``reference``: the cam sampled at the step starts, if the run has it."""
         n = log.shape[0]
         t = np.arange(n) * step
-        theta_ref, omega_ref, alpha_ref, jerk_ref = (np.asarray(a, dtype=float) for a in cam.sample(t))
+        if reference is None:
+            reference = cam.sample(t)
+        theta_ref, omega_ref, alpha_ref, jerk_ref = (np.asarray(a, dtype=float) for a in reference)
         theta = mech[:n, 0].copy()
         omega = mech[:n, 1].copy()
         tau_ref = kin.inverse_dynamics_series(theta_ref, omega_ref, alpha_ref, p)

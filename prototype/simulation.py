@@ -164,7 +164,7 @@ class Simulation:
         """
         cam = cam or self.cam
         p = self._build.p if p is None else p
-        key = (id(cam), p.tobytes(), n)
+        key = (id(cam), p[: kin.P_MS + 1].tobytes(), n)  # geometry and masses: friction does not enter J_red
         if getattr(self, "_inertia_key", None) == key:
             return self._inertia_value
         t = np.linspace(0.0, cam.cycle_time, 2001)
@@ -178,7 +178,7 @@ class Simulation:
         """Spectral radius of each sampled loop over the ``J_red`` range; list of LoopStability."""
         b = build or self._build
         inertias = self.inertia_range(cam, p=b.p)
-        key = (b.m.tobytes(), b.q.tobytes(), inertias.tobytes(), self.substeps)
+        key = (stab.dynamics_key(b.m, b.q), inertias.tobytes(), self.substeps)
         if key not in self._stability_cache:
             self._stability_cache[key] = stab.check_loops(b.m, b.q, inertias, self.substeps)
         return self._stability_cache[key]
@@ -231,9 +231,9 @@ class Simulation:
             raise SimulationError(f"cycle time {cam.cycle_time:g} s is not a whole number of steps of {self.step:g} s")
         n_steps = n_sub_total // self.substeps
         k = np.arange(n_sub_total + int(build.q[tr.Q_NP]) + 1)
-        ref_theta, ref_omega, _, _ = cam.sample(k * dt_e)
-        ref_theta = np.ascontiguousarray(ref_theta, dtype=float)
-        ref_omega = np.ascontiguousarray(ref_omega, dtype=float)
+        reference = cam.sample(k * dt_e)
+        ref_theta = np.ascontiguousarray(reference[0], dtype=float)
+        ref_omega = np.ascontiguousarray(reference[1], dtype=float)
         s = tr.default_state(build.q[tr.Q_CAP], build.q[tr.Q_VUP])
         log = np.zeros((n_steps, tr.N_L))
         mech = np.zeros((n_steps + 1, 3))
@@ -258,6 +258,7 @@ class Simulation:
         result = Result.from_run(
             rig=build.rig, cam=cam, fidelity=self.fidelity, cycles=cycles, step=self.step, substeps=self.substeps,
             log=log, mech=mech, p=build.p, state=s,
+            reference=tuple(np.asarray(a[:n_sub_total:self.substeps], dtype=float) for a in reference),
         )
         self.last_timing = {"setup_s": t_setup, "run_s": t_run, "post_s": time.perf_counter() - t0 - t_setup - t_run}
         return result
@@ -307,10 +308,6 @@ class Simulation:
         mech[n_steps, 1] = omega
         if counter[0] < n_steps:
             raise SimulationError(f"multibody solver stopped after {counter[0]} of {n_steps} steps")
-        # Exudyn applied the torque interpolated between the step ends: log the mean it applied
-        tau_applied = log[:, tr.L_TAU].copy()
-        # (the kernel's step-mean torque stays in the log; the energy ledger uses the kernel's shaft power)
-        del tau_applied
         # friction power per step: trapezoid of the same friction law at the step ends
         pf = kin.friction_power_series(mech[:, 0].copy(), mech[:, 1].copy(), build.p)
         mech[:n_steps, 2] = 0.5 * (pf[:-1] + pf[1:])
