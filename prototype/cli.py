@@ -1,7 +1,7 @@
 """``prototype <command>``: a thin command-line layer over the API.
 
 Commands: ``simulate``, ``check``, ``mesh``, ``cad``, ``rig``, ``jred``, ``optimize``,
-``cam export``, ``batch``, ``validate``, ``identify``, ``study``, ``size``.
+``cam export``, ``batch``, ``validate``, ``identify``, ``study``, ``size``, ``machine``, ``design``.
 
 Output: results on stdout (``--json``: one JSON document instead of the
 text; ``--quiet``: nothing but warnings and errors); progress and messages
@@ -479,6 +479,9 @@ def build_parser():
     from .machine_cli import add_machine_parser
 
     add_machine_parser(sub)
+    from .design_cli import add_design_parser
+
+    add_design_parser(sub)
     return parser
 
 
@@ -1068,9 +1071,16 @@ def _cmd_machine(args):
     return run(args)
 
 
+def _cmd_design(args):
+    from .design_cli import cmd_design
+
+    return cmd_design(args)
+
+
 _COMMANDS = {
     "size": _cmd_size,
     "machine": _cmd_machine,
+    "design": _cmd_design,
     "study": _cmd_study,
     "simulate": _cmd_simulate,
     "check": _cmd_check,

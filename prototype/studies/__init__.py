@@ -10,7 +10,8 @@ from __future__ import annotations
 import importlib
 
 #: the studies, in the order ``prototype study all`` runs them
-STUDIES = ("jred", "payload", "breakpoints", "costs", "losses", "robustness", "machine_bus")
+STUDIES = ("jred", "payload", "breakpoints", "costs", "losses", "robustness", "machine_bus", "balancing",
+           "fourbar_design")
 
 
 def load(name):
