@@ -365,10 +365,12 @@ def build_parser():
 
     p = sub.add_parser("study", help="run a study (prototype.studies: tables, CSV, figures); exit 1 if an optimum "
                                      "did not converge")
-    p.add_argument("name", choices=STUDIES + ("all",))
+    p.add_argument("name", choices=STUDIES + ON_DEMAND + ("all",),
+                   help=f"a study, or all (every one but {', '.join(ON_DEMAND)}, which take minutes)")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--quick", action="store_true", help="small version (for tests and a first look)")
-    p.add_argument("--workers", type=_positive_int, default=None, help="worker processes for studies that batch")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="worker processes for studies that batch (and the global search's starts)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler for studies that batch")
     _add_output(p)
 
@@ -723,7 +725,7 @@ def load_study(name):
     return load(name)
 
 
-from .studies import STUDIES  # noqa: E402  (the studies, in the order `prototype study all` runs them)
+from .studies import ON_DEMAND, STUDIES  # noqa: E402  (the studies, in the order `prototype study all` runs them)
 
 
 def _cmd_study(args):

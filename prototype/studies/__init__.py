@@ -10,13 +10,16 @@ from __future__ import annotations
 import importlib
 
 #: the studies, in the order ``prototype study all`` runs them
-STUDIES = ("jred", "payload", "breakpoints", "costs", "losses", "robustness", "global_search")
+STUDIES = ("jred", "payload", "breakpoints", "costs", "losses", "robustness")
+#: studies that ``prototype study NAME`` runs but ``all`` does not: they take minutes (the global search:
+#: 60 SLSQP runs, about 4 minutes on 2 workers), where ``all`` takes about a minute and a half
+ON_DEMAND = ("global_search",)
 
 
 def load(name):
-    """The module of study ``name`` (one of :data:`STUDIES`)."""
-    if name not in STUDIES:
+    """The module of study ``name`` (one of :data:`STUDIES` or :data:`ON_DEMAND`)."""
+    if name not in STUDIES + ON_DEMAND:
         from ..errors import PrototypeError
 
-        raise PrototypeError(f"study {name!r}: not a study; choose one of {', '.join(STUDIES)}")
+        raise PrototypeError(f"study {name!r}: not a study; choose one of {', '.join(STUDIES + ON_DEMAND)}")
     return importlib.import_module(f"{__name__}.{name}")

@@ -3,14 +3,14 @@ from pathlib import Path
 
 import pytest
 
-from prototype.cli import STUDIES, main as cli_main
+from prototype.cli import ON_DEMAND, STUDIES, main as cli_main
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_every_study_has_a_module_in_the_package():
     """The studies ship with the package (a plain install has no studies/ folder of a checkout)."""
-    assert [s for s in STUDIES if not (ROOT / "prototype" / "studies" / f"{s}.py").exists()] == []
+    assert [s for s in STUDIES + ON_DEMAND if not (ROOT / "prototype" / "studies" / f"{s}.py").exists()] == []
 
 
 #: the studies whose tables hold optima (and so a column of their status)
@@ -33,7 +33,7 @@ def _flags(folder):
     return found
 
 
-@pytest.mark.parametrize("name", STUDIES)
+@pytest.mark.parametrize("name", STUDIES + ON_DEMAND)
 def test_study_quick(name, tmp_path):
     """Each study writes its files; the exit status is 1 exactly when its table flags an optimum that did not
     converge or is infeasible (quick mode runs 6 SLSQP iterations: those optima are flagged), else 0."""
@@ -54,6 +54,8 @@ def test_study_all_quick_writes_index(tmp_path):
     index = (tmp_path / "index.md").read_text()
     for name in STUDIES:
         assert f"## {name}" in index and (tmp_path / name).is_dir()
+    for name in ON_DEMAND:  # minutes long: run by name only
+        assert f"## {name}" not in index and not (tmp_path / name).exists()
     flagged = set(_flags(tmp_path)) - {"converged", "-"}
     assert code == (1 if flagged else 0)
     assert ("did not converge or are infeasible" in index) == bool(flagged)
