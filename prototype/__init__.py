@@ -22,11 +22,12 @@ _KERNEL_SOURCES = ("mechanism/tables.py", "drivetrain/motor.py", "drivetrain/con
 _NON_MODEL_SOURCES = ("cli.py", "plots.py", "batch.py", "store.py", "traces.py", "identify.py", "__init__.py",
                       "__main__.py", "motion/camtable.py", "progress.py", "studies/__init__.py", "studies/_common.py",
                       "studies/jred.py", "studies/payload.py", "studies/breakpoints.py", "studies/costs.py",
-                      "studies/losses.py", "studies/robustness.py", "sizing_cli.py", "reoptimize.py", "machine_cli.py",
+                      "studies/losses.py", "studies/robustness.py", "studies/global_search.py",
+                      "sizing_cli.py", "reoptimize.py", "machine_cli.py",
                       "machine_opt.py",
                       # the design search only makes cases (their rigs are hashed in full): not the model
                       "design.py", "design_cli.py", "studies/balancing.py", "studies/fourbar_design.py",
-                      "studies/_designstudy.py")
+                      "studies/_designstudy.py", "studies/machine_bus.py")
 
 
 @_functools.lru_cache(maxsize=None)

@@ -1,6 +1,6 @@
 """``prototype <command>``: a thin command-line layer over the API.
 
-Commands: ``simulate``, ``check``, ``mesh``, ``cad``, ``rig``, ``jred``, ``optimize``,
+Commands: ``simulate``, ``check``, ``mesh``, ``cad``, ``rig``, ``jred``, ``optimize``, ``pareto``,
 ``cam export``, ``batch``, ``validate``, ``identify``, ``study``, ``size``, ``machine``, ``design``.
 
 Output: results on stdout (``--json``: one JSON document instead of the
@@ -365,10 +365,12 @@ def build_parser():
 
     p = sub.add_parser("study", help="run a study (prototype.studies: tables, CSV, figures); exit 1 if an optimum "
                                      "did not converge")
-    p.add_argument("name", choices=STUDIES + ("all",))
+    p.add_argument("name", choices=STUDIES + ON_DEMAND + ("all",),
+                   help=f"a study, or all (every one but {', '.join(ON_DEMAND)}, which take minutes)")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--quick", action="store_true", help="small version (for tests and a first look)")
-    p.add_argument("--workers", type=_positive_int, default=None, help="worker processes for studies that batch")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="worker processes for studies that batch (and the global search's starts)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler for studies that batch")
     _add_output(p)
 
@@ -383,7 +385,12 @@ def build_parser():
     p.add_argument("--seed", type=int, default=0, help="seed of the multi-start perturbations (default 0)")
     p.add_argument("--cycle", type=int, default=0, help="cycle the cost is evaluated on (default 0: the first from rest)")
     p.add_argument("--max-iterations", type=_positive_int, default=100, help="SLSQP iterations per start (default 100)")
-    p.add_argument("--polish-iterations", type=int, default=3, help="SLSQP iterations of the multibody polish (default 3)")
+    p.add_argument("--polish-iterations", type=int, default=3,
+                   help="multibody polish: rounds of the measured correction (exact gradients) or SLSQP iterations "
+                        "(finite differences); default 3")
+    p.add_argument("--gradients", choices=("exact", "finite-difference"), default="exact",
+                   help="derivatives of the simulated outputs: exact (tangent-linear reduced model, default) or "
+                        "finite-difference (central differences)")
     p.add_argument("--max-tracking-error-deg", type=float, default=None, metavar="DEG", help="eps_max [deg] (default: rig, 0.5)")
     p.add_argument("--max-torque", type=float, default=None, metavar="NM", help="tau_max [N m] (default: peak |tau_m| of Poly5)")
     p.add_argument("--max-speed", type=float, default=None, metavar="RAD_S", help="w_max [rad/s] (default: 3 x Poly5 peak)")
@@ -398,6 +405,25 @@ def build_parser():
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     _add_set(p)
     p.add_argument("--out", default="out/optimize", metavar="DIR", help="output folder (default out/optimize)")
+
+    p = sub.add_parser("pareto", help="energy / peak-power Pareto front: energy minimised under peak-power caps, "
+                                      "each point verified on multibody")
+    _add_rig(p)
+    p.add_argument("--points", type=_positive_int, default=10, metavar="N", help="caps of the sweep, 2 to 100 (default 10)")
+    p.add_argument("--spline", default="cubic", help="cubic (default) or quintic breakpoint splines")
+    p.add_argument("--breakpoints", type=int, default=10, metavar="N", help="subintervals per free segment, > 3 (default 10)")
+    p.add_argument("--starts", type=_positive_int, default=3, metavar="K",
+                   help="SLSQP starts of the peak-power optimum: Poly5 + K-1 perturbed (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbed starts (default 0)")
+    p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
+                   help="worker processes (the two optima, then the two chains side by side; default 1)")
+    p.add_argument("--max-iterations", type=_positive_int, default=100, help="SLSQP iterations per solve (default 100)")
+    p.add_argument("--max-tracking-error-deg", type=float, default=None, metavar="DEG", help="eps_max [deg] (default: rig, 0.5)")
+    p.add_argument("--max-torque", type=float, default=None, metavar="NM", help="tau_max [N m] (default: peak |tau_m| of Poly5)")
+    _add_output(p, "print pareto.json on stdout instead of the table")
+    p.add_argument("--no-figures", action="store_true", help="skip the figure")
+    _add_set(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
 
     p = sub.add_parser("cam", help="cam tables for drives and PLCs (TwinCAT, SEW MOVI-C, Rockwell Logix, CSV)")
     cam_sub = p.add_subparsers(dest="cam_command", required=True, parser_class=_Parser)
@@ -702,7 +728,7 @@ def load_study(name):
     return load(name)
 
 
-from .studies import STUDIES  # noqa: E402  (the studies, in the order `prototype study all` runs them)
+from .studies import ON_DEMAND, STUDIES  # noqa: E402  (the studies, in the order `prototype study all` runs them)
 
 
 def _cmd_study(args):
@@ -878,7 +904,7 @@ def _cmd_optimize(args):
                 rig, cost=args.cost, spline=args.spline, breakpoints=args.breakpoints, fidelity=args.fidelity,
                 starts=args.starts, limits={k: v for k, v in limits.items() if v is not None}, verify=True,
                 progress=not args.quiet, seed=args.seed, cycle=args.cycle, max_iterations=args.max_iterations,
-                polish_iterations=args.polish_iterations,
+                polish_iterations=args.polish_iterations, gradients=args.gradients,
             )
         except InfeasibleLimitsError as exc:
             if exc.result is None:  # refused before any evaluation (limits no law can meet): bad input
@@ -938,6 +964,31 @@ def _winding_report(res):
              for k, r in (("initial_C", res.initial_result), ("optimal_C", res.optimal_result))}
     return {"limit_C": lim.winding_temperature, "ambient_C": model.ambient_c, "cycle": res.cycle, **temps,
             "margin_K": lim.winding_temperature - temps["optimal_C"], "network": model.how}
+
+
+def _cmd_pareto(args):
+    from .optimize.pareto import pareto_front
+
+    limits = {"tracking_error_deg": args.max_tracking_error_deg, "torque": args.max_torque}
+    rig = _load_rig(args)
+    with output_folder(args.out) as out:
+        res = pareto_front(rig, points=args.points, spline=args.spline, breakpoints=args.breakpoints,
+                           limits={k: v for k, v in limits.items() if v is not None}, workers=args.workers,
+                           peak_starts=args.starts, seed=args.seed, max_iterations=args.max_iterations,
+                           progress=not args.quiet)
+        res.write(out, figures=not args.no_figures)
+    _result(args, res.to_dict())
+    _say(args, res.table())
+    front = res.front
+    _say(args, f"front of rig '{res.rig}': {len(front)} of {len(res.points)} points feasible and non-dominated, "
+               f"{front[0]['peak_grid_power_W']:.1f} W / {front[0]['grid_energy_J']:.3f} J to "
+               f"{front[-1]['peak_grid_power_W']:.1f} W / {front[-1]['grid_energy_J']:.3f} J; {res.wall_time_s:.1f} s"
+               if front else f"no feasible point on the front of rig '{res.rig}' ({res.wall_time_s:.1f} s)")
+    _say(args, f"wrote {out / 'pareto.csv'}, pareto.json, point_*/law.json" + ("" if args.no_figures else ", pareto.png"))
+    if not front:
+        log.warning(f"no feasible, non-dominated point on the front of rig '{res.rig}'")
+        return EXIT_NOT_ACCEPTABLE
+    return EXIT_OK
 
 
 def _cmd_batch(args):
@@ -1089,6 +1140,7 @@ _COMMANDS = {
     "rig": _cmd_rig,
     "jred": _cmd_jred,
     "optimize": _cmd_optimize,
+    "pareto": _cmd_pareto,
     "cam": _cmd_cam,
     "batch": _cmd_batch,
     "validate": _cmd_validate,

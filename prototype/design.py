@@ -71,8 +71,8 @@ ones included), not counting the original design and the verification runs.
 """
 from __future__ import annotations
 
+import logging
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -82,6 +82,9 @@ import numpy as np
 
 from .designrig import DesignError, current_value, expand, reassemble, rig_file_text
 from .errors import RigError
+from .progress import LINE
+
+log = logging.getLogger(__name__)
 
 __all__ = ["DesignVariable", "DesignProblem", "DesignResult", "Evaluation", "Surrogate", "run_design",
            "parse_vary", "reference_limits", "COSTS", "MOTIONS", "METHODS", "DesignError"]
@@ -397,9 +400,9 @@ class _Evaluator:
         if self.progress and len(xs) > 1:
             ok = [e for e in out if e.feasible]
             best = min(ok, key=lambda e: e.cost) if ok else None
-            print(f"[design {stage}] {len(xs)} designs, {len(ok)} feasible"
-                  + (f"; best {self.p.cost} {best.cost:.6g} {self.p.unit} at {_label(best.values)}" if best else ""),
-                  file=self.progress, flush=True)
+            log.info(f"[design {stage}] {len(xs)} designs, {len(ok)} feasible"
+                     + (f"; best {self.p.cost} {best.cost:.6g} {self.p.unit} at {_label(best.values)}" if best else ""),
+                     extra=LINE)
         if self.stop_after is not None and len(self.records) >= self.stop_after:
             raise KeyboardInterrupt
         return out
@@ -411,7 +414,7 @@ class _Evaluator:
         if self.progress and not quiet:
             what = (f"{self.p.cost} {ev.cost:.6g} {self.p.unit}" if ev.feasible else
                     f"{ev.status.upper()}: {(ev.reason or '')[:160]}")
-            print(f"[design {ev.index + 1} {ev.stage}] {_label(ev.values)}: {what}", file=self.progress, flush=True)
+            log.info(f"[design {ev.index + 1} {ev.stage}] {_label(ev.values)}: {what}", extra=LINE)
 
     def _from_row(self, row, values, stage) -> Evaluation:
         m = row.get("metrics") or {}
@@ -745,8 +748,8 @@ def run_design(problem: DesignProblem, method="global", budget=200, *, out=None,
         Where the cases run (:class:`prototype.batch.BatchRunner`; ``workers=0``: in this process).
     seed : int
         Seed of the design of experiments and of the search on the surrogate.
-    progress : bool or file
-        One line per evaluated design (stderr by default).
+    progress : bool
+        One progress line per evaluated design (logged, :mod:`prototype.progress`).
     verify : bool
         Run the verification batch (original and best on multibody, with the task and the optimal motion).
     """
@@ -762,7 +765,7 @@ def run_design(problem: DesignProblem, method="global", budget=200, *, out=None,
     if method == "global" and budget < problem.d + 3:
         raise DesignError(f"--budget {budget}: a global search over {problem.d} variable(s) needs at least "
                           f"{problem.d + 3} designs")
-    stream = (sys.stderr if progress is True else progress) if progress else None
+    stream = bool(progress)
     clock = time.perf_counter()
     walls = {}
     tmp = None

@@ -4,7 +4,9 @@ Wired into :mod:`prototype.cli` by ``add_design_parser(sub)`` and ``_COMMANDS["d
 """
 from __future__ import annotations
 
-import sys
+import logging
+
+log = logging.getLogger(__name__)
 
 
 def add_design_parser(sub):
@@ -45,7 +47,9 @@ def add_design_parser(sub):
     p.add_argument("--no-verify", action="store_true",
                    help="skip the verification of the original and the best design on the multibody prototype")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    from .cli import _add_output
+
+    _add_output(p, "print design.json on stdout instead of text")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", dest="sets",
                    help="change a rig parameter of the original design (repeatable), like 'prototype simulate --set'")
     p.add_argument("--out", required=True, metavar="DIR")
@@ -54,7 +58,7 @@ def add_design_parser(sub):
 
 def cmd_design(args):
     from .batch import BatchError
-    from .cli import _apply_sets, output_folder
+    from .cli import EXIT_INTERRUPTED, EXIT_NOT_ACCEPTABLE, EXIT_OK, _apply_sets, _print_json, _say, output_folder
     from .design import DesignError, DesignProblem, parse_vary, run_design
     from .rig import load_rig
 
@@ -79,36 +83,37 @@ def cmd_design(args):
     with output_folder(args.out) as out:
         try:
             result = run_design(problem, args.method, budget, out=out, workers=args.workers, scheduler=args.scheduler,
-                                dask_local=args.dask_local, seed=args.seed, progress=not args.quiet,
+                                dask_local=args.dask_local, seed=args.seed, progress=True,
                                 figures=not args.no_figures, verify=not args.no_verify)
         except KeyboardInterrupt:
-            print("prototype: interrupted; finished designs are in the store: run the same command again to resume",
-                  file=sys.stderr)
-            return 130
+            log.warning("interrupted; finished designs are in the store: run the same command again to resume")
+            return EXIT_INTERRUPTED
     d = result.to_dict()
+    if args.json:
+        _print_json(d)
     b = d["best"]
-    print(f"design ({problem.cost}, motion {problem.motion}, {args.method}, budget {budget}): "
-          f"{d['counts']['evaluated']} designs, {d['counts']['feasible']} feasible, {d['counts']['cases_run_now']} "
-          f"cases run now, {result.wall_time_s['total_s']:.1f} s")
-    print("  best: " + ", ".join(f"{k} = {v:.6g}" for k, v in b["values"].items())
-          + f" (original: {', '.join(f'{k} = {v:.6g}' for k, v in d['original']['values'].items())})")
+    c = d["counts"]
+    _say(args, f"design ({problem.cost}, motion {problem.motion}, {args.method}, budget {budget}): "
+               f"{c['evaluated']} designs, {c['feasible']} feasible, {c['cases_run_now']} cases run now, "
+               f"{result.wall_time_s['total_s']:.1f} s")
+    _say(args, "  best: " + ", ".join(f"{k} = {v:.6g}" for k, v in b["values"].items())
+               + f" (original: {', '.join(f'{k} = {v:.6g}' for k, v in d['original']['values'].items())})")
     for name, c in d["comparison"].items():
         if c["change_pct"] is not None:
-            print(f"  {name.replace('_', ' ')}: {c['value']:.6g} against {c['reference']:.6g} {problem.unit} "
-                  f"({c['change_pct']:+.2f} %)")
+            _say(args, f"  {name.replace('_', ' ')}: {c['value']:.6g} against {c['reference']:.6g} {problem.unit} "
+                       f"({c['change_pct']:+.2f} %)")
     s = d["surrogate"]
     if s.get("loo_rmse") is not None:
-        print(f"  surrogate leave-one-out error: RMSE {s['loo_rmse']:.4g} {problem.unit} "
-              f"({100 * s['loo_rmse_of_range']:.2f} % of the cost's range), largest {s['loo_max_abs']:.4g}")
-    print(f"wrote {out / 'design.json'}, best_rig.toml, design.md, design.csv"
-          + ("" if args.no_figures else " and figures"))
+        _say(args, f"  surrogate leave-one-out error: RMSE {s['loo_rmse']:.4g} {problem.unit} "
+                   f"({100 * s['loo_rmse_of_range']:.2f} % of the cost's range), largest {s['loo_max_abs']:.4g}")
+    _say(args, f"wrote {out / 'design.json'}, best_rig.toml, design.md, design.csv"
+               + ("" if args.no_figures else " and figures"))
     ok = True
     if not args.no_verify:
         for motion in ("task_motion", "optimal_motion"):
             v = b.get(motion) or {}
             if v.get("status") != "done" or v.get("limits_ok") is False:
                 ok = False
-                print(f"prototype: warning: the best design's verification with the {motion.replace('_', ' ')} "
-                      f"is not acceptable ({v.get('status')}: {v.get('error') or 'a limit is breached'})",
-                      file=sys.stderr)
-    return 0 if ok else 1
+                log.warning(f"the best design's verification with the {motion.replace('_', ' ')} "
+                            f"is not acceptable ({v.get('status')}: {v.get('error') or 'a limit is breached'})")
+    return EXIT_OK if ok else EXIT_NOT_ACCEPTABLE
