@@ -166,7 +166,8 @@ class Simulation:
         the current period.
     check_stability : bool
         Check the sampled cascade (:mod:`prototype.drivetrain.stability`) before
-        each run and refuse an unstable controller.
+        each run and refuse an unstable controller; the default of :meth:`run`,
+        which takes it per run.
     """
 
     def __init__(self, rig="paper", cam: Cam | None = None, *, fidelity="multibody", step=125e-6, substeps=2,
@@ -275,7 +276,8 @@ class Simulation:
                 )
 
     # ------------------------------------------------------------------ running
-    def run(self, cycles: int = 1, cam: Cam | None = None, overrides: dict | None = None) -> Result:
+    def run(self, cycles: int = 1, cam: Cam | None = None, overrides: dict | None = None,
+            check_stability: bool | None = None) -> Result:
         """Simulate ``cycles`` cycles from rest with the bus at ``v_dc_up``.
 
         Parameters
@@ -287,7 +289,12 @@ class Simulation:
         overrides : dict, optional
             ``{"dotted.key": value}`` rig changes for this run (see
             :meth:`prototype.rig.Rig.with_overrides`).
+        check_stability : bool, optional
+            Check the sampled cascade before this run and refuse an unstable
+            controller (:class:`ControllerUnstableError`); default: the
+            simulation's ``check_stability``, which this does not change.
         """
+        check = self.check_stability if check_stability is None else bool(check_stability)
         cam = cam or self.cam
         grid = guards.check_run(cam, cycles, self.step, self.substeps)  # cycles, open cam, memory, whole steps
         build = self._build_for(cam, overrides)
@@ -304,7 +311,7 @@ class Simulation:
         ref_theta = np.ascontiguousarray(reference[0], dtype=float) * ratio
         ref_omega = np.ascontiguousarray(reference[1], dtype=float) * ratio
         guards.check_motor(build.motor, dt_e, float(np.max(np.abs(ref_omega))), f"rig '{build.rig.name}': ")
-        if self.check_stability:
+        if check:
             self._assert_stable(cam, build)
         s = tr.default_state(q[tr.Q_CAP], q[tr.Q_VUP])
         log = np.zeros((n_steps, tr.N_L))

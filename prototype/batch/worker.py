@@ -51,18 +51,18 @@ def _simulation_for(payload):
     """A built Simulation of this worker for the case's rig (cached by the rig's full parameters).
 
     Returns ``(sim, key, overrides)``; the overrides are always None (a case's rig
-    arrives resolved; a different rig is a different cache entry).
+    arrives resolved; a different rig is a different cache entry). The stability
+    check is the run's (:meth:`Simulation.run`), so cases that differ only in it
+    share a model.
     """
     from ..simulation import Simulation
 
     rig = payload["rig"]
-    key = (canonical_json(rig.to_flat_dict()), payload["fidelity"], payload["step"], payload["substeps"],
-           payload["check_stability"])
+    key = (canonical_json(rig.to_flat_dict()), payload["fidelity"], payload["step"], payload["substeps"])
     sims = _simulations()
     sim = sims.get(key)
     if sim is None:
-        sim = Simulation(rig, fidelity=payload["fidelity"], step=payload["step"], substeps=payload["substeps"],
-                         check_stability=payload["check_stability"])
+        sim = Simulation(rig, fidelity=payload["fidelity"], step=payload["step"], substeps=payload["substeps"])
         sims[key] = sim
         while len(sims) > SIMULATION_CACHE_SIZE:
             _, old = sims.popitem(last=False)
@@ -84,7 +84,7 @@ def _run_simulation(payload):
     cam = Cam.from_dict(payload["law"])
     sim, key, diff = _simulation_for(payload)
     try:
-        result = sim.run(cycles=payload["cycles"], cam=cam, overrides=diff)
+        result = sim.run(cycles=payload["cycles"], cam=cam, overrides=diff, check_stability=payload["check_stability"])
     except BaseException:
         _drop_simulation(key)  # never reuse a model whose run went wrong
         raise

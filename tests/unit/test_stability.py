@@ -258,6 +258,20 @@ def test_published_rig_without_the_check_runs_into_a_limit_cycle(paper):
     assert np.std(np.diff(bad["i_q"])) > 20.0 * np.std(np.diff(good["i_q"]))
 
 
+def test_the_stability_check_is_an_argument_of_each_run(published):
+    """``run(check_stability=...)`` overrides the simulation's setting for that run only, and the run it
+    lets through is the one of a simulation built without the check (same code path: equal results)."""
+    unchecked = published.run(check_stability=False)  # no ControllerUnstableError: the check is off for this run
+    assert published.check_stability is True  # the setting is not toggled
+    with pytest.raises(ControllerUnstableError):
+        published.run()  # the default is still the simulation's
+    built_off = Simulation("paper-published", fidelity="reduced", check_stability=False)
+    assert built_off.run().per_cycle == unchecked.per_cycle
+    np.testing.assert_array_equal(built_off.run()["i_q"], unchecked["i_q"])
+    with pytest.raises(ControllerUnstableError, match="velocity loop"):
+        built_off.run(check_stability=True)
+
+
 def _cli(*args, cwd):
     import os
     from pathlib import Path
