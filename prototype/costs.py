@@ -59,6 +59,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from .defaults import STEP_S
 from .errors import PrototypeError
 
 __all__ = [
@@ -88,7 +89,7 @@ __all__ = [
 ]
 
 #: default simulation step [s] of the fast torque path (that of :class:`prototype.simulation.Simulation`)
-DEFAULT_STEP = 125e-6
+DEFAULT_STEP = STEP_S
 
 
 class CostError(PrototypeError):

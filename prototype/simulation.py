@@ -37,6 +37,7 @@ from . import guards
 from .drivetrain import stability as stab
 from .drivetrain import train as tr
 from .drivetrain import transmission as trans
+from .defaults import FIDELITIES  # noqa: F401  (also prototype.simulation.FIDELITIES)
 from .errors import ControllerUnstableError, SimulationError
 from .kernel import Packed, check_cam, covering, pack
 from .mechanism import tables as tb
@@ -44,7 +45,6 @@ from .motion.cam import Cam, reference_cycle
 from .result import Result
 from .rig import Rig, load_rig
 
-FIDELITIES = ("multibody", "reduced")
 
 #: a run is declared diverged when the tracking error of the input exceeds this [rad]
 DIVERGENCE_TRACKING_ERROR = 1.0

@@ -1,0 +1,15 @@
+"""The defaults every layer shares, defined once.
+
+The simulation, the optimiser, batch files, machines, recorded-trace runs and
+the command line read these names instead of repeating the numbers.
+"""
+from __future__ import annotations
+
+#: the fidelities of a run: the Exudyn multibody model, or the reduced one-degree-of-freedom model
+FIDELITIES = ("multibody", "reduced")
+#: default fidelity of a simulation (and of a validation against recorded traces)
+FIDELITY = "multibody"
+#: default mechanical step [s]: the velocity loop's period T_v of the reference drive (docs/physics.md section 4)
+STEP_S = 125e-6
+#: default electrical sub-steps per mechanical step (62.5 us each: the current loop's period T_i)
+SUBSTEPS = 2
