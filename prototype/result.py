@@ -50,7 +50,8 @@ class Result:
         self.meta = meta
         self.per_cycle = per_cycle
         self.end_state = end_state
-        self.units = {k: SERIES[k][0] for k in series}
+        extra = meta.get("series_units") or {}
+        self.units = {k: SERIES[k][0] if k in SERIES else extra[k] for k in series}
         if "output" in series:  # the unit of the rig's output coordinate
             u = meta.get("output_unit", "m")
             self.units["output"], self.units["output_speed"] = u, f"{u}/s"
@@ -78,7 +79,7 @@ class Result:
     # ------------------------------------------------------------------ building
     @classmethod
     def from_run(cls, build, cam, fidelity, cycles, step, substeps, log, mech, state, reference=None,
-                 shared_bus=False, time_shift=0.0):
+                 shared_bus=False, time_shift=0.0, reactions=None):
         """Build from a run's logs (``build``: the :class:`prototype.kernel.Packed` rig of the run).
 
         ``reference``: the cam sampled at the step starts, if the run has it.
@@ -86,7 +87,11 @@ class Result:
         grid, drain or capacitor power: those are the bus's); its ledger starts
         from the energy it draws from the bus (``bus_energy_J``, ``peak_bus_power_W``
         instead of the grid's figures). ``time_shift`` [s]: the axis's phase
-        (its cam runs at ``t - time_shift``).
+        (its cam runs at ``t - time_shift``). ``reactions``: ``(layout, values)`` of a
+        multibody run (:meth:`prototype.mechanism.multibody.MultibodyModel.reaction_layout`,
+        the reactions at every step start): series ``reaction_JOINT_x`` / ``_y`` [N] of a
+        revolute joint (the force on its ``body_b``, global axes), ``reaction_JOINT_normal``
+        [N] (and ``reaction_JOINT_torque`` [N m]) of a prismatic joint.
         """
         rig, tab, tp = build.rig, build.tables, build.transmission
         n = log.shape[0]
@@ -145,6 +150,7 @@ class Result:
             s["output"] = tb.column_series(theta, cols[0], tab) - ref
             s["output_speed"] = tb.column_series(theta, cols[1], tab) * omega
             out_unit = rig.linkage.output.unit
+        series_units = _add_reactions(s, reactions, n)
         window = int(round(rig.controller.position_period / step))
         s["p_el_window"] = _trailing_mean(s["p_el"], window)
         if shared_bus:
@@ -172,6 +178,8 @@ class Result:
             "voltage_limited_samples": int(state[tr.S_NVLIM]),
             "current_limited_samples": int(state[tr.S_NILIM]),
         }
+        if series_units:
+            meta["series_units"] = series_units
         if shared_bus:
             meta["shared_bus"] = True
             meta["phase_s"] = float(time_shift)
@@ -253,6 +261,27 @@ class Result:
                               f"{m.get('cycle_time_s', float('nan')):g} s, payload {m.get('payload_kg', 0):g} kg; "
                               f"{len(self.series)} series")
         return f"<table><caption>{caption}</caption><tr><th></th>{head}</tr>{body}</table>"
+
+
+#: the components of a joint's reactions by joint kind and count: (suffix, unit)
+_REACTION_COMPONENTS = {("revolute", 2): (("x", "N"), ("y", "N")),
+                        ("prismatic", 2): (("normal", "N"), ("torque", "N m")),
+                        ("prismatic", 1): (("normal", "N"),)}
+
+
+def _add_reactions(s, reactions, n):
+    """Add the joint-reaction series of a multibody run to ``s``; their units by name."""
+    if reactions is None:
+        return {}
+    layout, values = reactions
+    units = {}
+    for name, kind, sl in layout:
+        comps = _REACTION_COMPONENTS[(kind, sl.stop - sl.start)]
+        for k, (suffix, unit) in enumerate(comps):
+            key = f"reaction_{name}_{suffix}"
+            s[key] = values[:n, sl.start + k].copy()
+            units[key] = unit
+    return units
 
 
 def reference_motor_torque(theta, omega, alpha, t, tab, tp):

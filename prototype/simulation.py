@@ -319,6 +319,7 @@ class Simulation:
         theta0 = float(reference[0][0])
         t_setup = time.perf_counter() - t0
         imax_div = 20.0 * max(q[tr.Q_IMAX], 1.0)
+        self._reactions = None
         if self.fidelity == "reduced":
             diverged = _run_reduced(s, build.motor, q, build.tables, build.transmission, theta0, 0.0, ref_theta,
                                     ref_omega, n_steps, self.substeps, log, mech, imax_div)
@@ -338,6 +339,7 @@ class Simulation:
             build=build, cam=cam, fidelity=self.fidelity, cycles=cycles, step=self.step, substeps=self.substeps,
             log=log, mech=mech, state=s,
             reference=tuple(np.asarray(a[:n_sub_total:self.substeps], dtype=float) for a in reference),
+            reactions=self._reactions,
         )
         self.last_timing = {"setup_s": t_setup, "run_s": t_run, "post_s": time.perf_counter() - t0 - t_setup - t_run}
         return result
@@ -365,12 +367,17 @@ class Simulation:
         counter = [0, -1]
         last = [0.0]
         i_qm = tr.S_IQM
+        # the joint reactions at every step start (the converged state at t_j with the torque acting then)
+        layout = model.reaction_layout()
+        read_reactions = model.reaction_vector
+        lam = np.zeros((n_steps + 1, sum(sl.stop - sl.start for _, _, sl in layout)))
 
         def prestep(t):
             j = counter[0]
             if j >= n_steps:
                 return
             theta, omega = state()
+            lam[j] = read_reactions()
             if counter[1] >= 0:
                 mech[j, 0] = theta
                 mech[j, 1] = omega
@@ -406,6 +413,8 @@ class Simulation:
         theta, omega = state()
         mech[n_steps, 0] = theta
         mech[n_steps, 1] = omega
+        lam[n_steps] = read_reactions()
+        self._reactions = (layout, -lam)
         if counter[0] < n_steps:
             raise SimulationError(f"multibody solver stopped after {counter[0]} of {n_steps} steps")
         # friction and process power per step: trapezoid of the same laws at the step ends

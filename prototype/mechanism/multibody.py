@@ -511,6 +511,15 @@ class MultibodyModel:
         """The torque currently applied at the input [N m]."""
         return self._torque
 
+    def reaction_layout(self) -> list:
+        """Where each joint's reactions sit in :meth:`reaction_vector`: ``(joint, kind, slice)`` per joint."""
+        kinds = {j.name: j.kind for j in self.linkage.joints}
+        return [(name, kinds[name], sl) for name, sl in self._reaction_slices.items()]
+
+    def reaction_vector(self):
+        """The algebraic coordinates of every joint of the current state, flat (``-`` of it: the reactions)."""
+        return np.asarray(self._get_ae())[self._i_reactions]
+
     def reactions(self) -> dict:
         """Constraint forces ``-lambda`` of every joint of the current state, by joint name.
 
