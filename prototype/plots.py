@@ -109,6 +109,87 @@ def simulation_figures(result, out_dir=None):
     return figures
 
 
+def result_figure(result, path=None):
+    """One figure of a run (what :meth:`prototype.result.Result.plot` returns).
+
+    Four panels over time: the input angle against its reference [deg], the
+    motor torque ``tau_m`` [N m], the grid power ``P_el`` with its ``T_p``
+    window average [W] and the DC-bus voltage [V]; cycle boundaries dotted.
+    """
+    with _style():
+        t = result["t"]
+        fig, axes = _subplots(4, 1, figsize=(6.4, 7.6), sharex=True)
+        axes[0].plot(t, np.degrees(result["theta_ref"]), color="0.45", ls="--", lw=0.9, label=r"$\theta^*$")
+        axes[0].plot(t, np.degrees(result["theta"]), color="C0", lw=0.9, label=r"$\theta$")
+        axes[0].set_ylabel("input angle [deg]")
+        axes[1].plot(t, result["tau_m"], color="C1", lw=0.8, label=r"$\tau_m$")
+        axes[1].set_ylabel("motor torque [N m]")
+        axes[2].plot(t, result["p_el"], color="C0", lw=0.5, alpha=0.6, label=r"$P_{el}$")
+        axes[2].plot(t, result["p_el_window"], color="C0", lw=1.0, label=r"$P_{el}$, $T_p$ average")
+        axes[2].set_ylabel("grid power [W]")
+        axes[3].plot(t, result["v_dc"], color="C4", lw=0.9, label=r"$v_{dc}$")
+        axes[3].set_ylabel("DC bus [V]")
+        for ax in axes:
+            _cycle_marks(ax, result)
+            ax.legend(loc="best", fontsize=7)
+        c = result.per_cycle[0]
+        axes[0].set_title(f"rig {result.meta['rig']}, {result.meta['fidelity']}: first cycle "
+                          f"{c['grid_energy_J']:.3f} J, peak {c['peak_grid_power_W']:.0f} W", fontsize=9)
+        axes[-1].set_xlabel("time [s]")
+        return _save(fig, path)
+
+
+def optimum_figure(initial_cam, optimal_cam, initial_result=None, optimal_result=None, limits=None, path=None,
+                   title=""):
+    """An optimised law against its initial one (what the optimisation result's ``plot()`` returns).
+
+    Panels over one cycle: input angle [deg], speed [deg/s], acceleration
+    [deg/s^2] and jerk [deg/s^3] of both cams (densely sampled), with the
+    kinematic limits of ``limits`` (a :class:`prototype.costs.Limits`) drawn
+    as dashed lines; then, from the verification runs if given, the motor
+    torque ``tau_m`` [N m] with the torque limit, and the grid power's ``T_p``
+    average [W].
+    """
+    with _style():
+        T = initial_cam.cycle_time
+        t = np.linspace(0.0, T, 4001)
+        runs = [r for r in (initial_result, optimal_result) if r is not None]
+        n = 4 + (2 if runs else 0)
+        fig, axes = _subplots(n, 1, figsize=(6.4, 1.55 * n + 0.6), sharex=True)
+        rows = (("input angle [deg]", None), ("speed [deg/s]", "speed"), ("acceleration [deg/s$^2$]", "acceleration"),
+                ("jerk [deg/s$^3$]", "jerk"))
+        for cam, label, color, ls in ((initial_cam, "initial", "0.45", "--"), (optimal_cam, "optimal", "C0", "-")):
+            for ax, values in zip(axes, cam.sample(t)):
+                ax.plot(t, np.degrees(values), color=color, ls=ls, lw=0.9, label=label)
+        for ax, (ylabel, key) in zip(axes, rows):
+            ax.set_ylabel(ylabel, fontsize=8)
+            bound = getattr(limits, key, None) if (limits is not None and key) else None
+            if bound is not None:
+                for sign in (1.0, -1.0):
+                    ax.axhline(sign * np.degrees(bound), color="C3", lw=0.8, ls="--")
+            for b in initial_cam.segment_times()[1:-1]:
+                ax.axvline(b, color="0.6", lw=0.6, ls=":")
+        if runs:
+            for r, label, color in zip((initial_result, optimal_result), ("initial", "optimal"), ("0.45", "C0")):
+                if r is None:
+                    continue
+                sl = r.cycle_slice(0)
+                axes[4].plot(r["t"][sl], r["tau_m"][sl], color=color, lw=0.8, label=label)
+                c = r.per_cycle[0]
+                axes[5].plot(r["t"][sl], r["p_el_window"][sl], color=color, lw=1.0,
+                             label=f"{label}: {c['grid_energy_J']:.2f} J, peak {c['peak_grid_power_W']:.0f} W")
+            axes[4].set_ylabel("motor torque [N m]", fontsize=8)
+            axes[5].set_ylabel("grid power [W]", fontsize=8)
+            if limits is not None and getattr(limits, "torque", None) is not None:
+                for sign in (1.0, -1.0):
+                    axes[4].axhline(sign * limits.torque, color="C3", lw=0.8, ls="--")
+            axes[5].legend(loc="best", fontsize=7)
+        axes[0].legend(loc="best", fontsize=7)
+        axes[0].set_title(title or "optimal law against the initial one (dashed red: limits)", fontsize=9)
+        axes[-1].set_xlabel("time in the cycle [s]")
+        return _save(fig, path)
+
+
 def jred_figure(theta_deg, j_red, dj_red, path=None, rig_name="", dwp=None):
     """``J_red`` and ``dJ_red/dtheta`` (and ``dW_p/dtheta`` if given) over the input angle.
 

@@ -199,6 +199,16 @@ class Result:
         out["settled_cycle"] = dict(self.per_cycle[-1], cycle=len(self.per_cycle) - 1)
         return out
 
+    def plot(self, path=None):
+        """A figure of the run (angle, motor torque, grid power, DC bus; :func:`prototype.plots.result_figure`).
+
+        Returns a :class:`matplotlib.figure.Figure` (shown in a notebook); ``path``: also written there.
+        Plotting leaves pyplot's state, the backend and the rcParams alone.
+        """
+        from . import plots
+
+        return plots.result_figure(self, path)
+
     def to_pandas(self):
         """The series as a pandas DataFrame (needs pandas); column names carry units."""
         import pandas as pd

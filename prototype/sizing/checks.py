@@ -72,6 +72,15 @@ class SizingReport:
             return [{"name": c.name, "value": c.value, "allowed": c.allowed, "unit": c.unit} for c in self.failed]
         return "incomplete" if self.unchecked else "ok"
 
+    def plot(self, path=None, title=""):
+        """The torque-speed envelope with the cycle's operating points (:func:`prototype.plots.envelope_figure`).
+
+        Returns a :class:`matplotlib.figure.Figure`; ``path``: also written there.
+        """
+        from .. import plots
+
+        return plots.envelope_figure(self.envelope_curves, self.points, path, title=title)
+
     def to_dict(self):
         return {"verdict": self.verdict, **self.metrics, "thermal": dict(self.thermal),
                 "checks": [c.to_dict() for c in self.checks],
