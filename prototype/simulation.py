@@ -41,7 +41,7 @@ from .defaults import FIDELITIES  # noqa: F401  (also prototype.simulation.FIDEL
 from .errors import ControllerUnstableError, SimulationError
 from .kernel import Packed, check_cam, covering, pack
 from .mechanism import tables as tb
-from .motion.cam import Cam, reference_cycle
+from .motion.cam import Cam, cam_from_rig  # noqa: F401  (cam_from_rig: also importable from here)
 from .result import Result
 from .rig import Rig, load_rig
 
@@ -423,16 +423,3 @@ class Simulation:
         mech[:n_steps, M_P_F] = 0.5 * (pf[:-1] + pf[1:])
         mech[:n_steps, M_P_PROC] = 0.5 * (pp[:-1] + pp[1:])
         return counter[1]
-
-
-def cam_from_rig(rig: Rig) -> Cam:
-    """The rig's rise-dwell-return cycle with Poly5 laws."""
-    cy = rig.cycle
-    return reference_cycle(
-        rise_deg=cy.rise_deg,
-        master_speed_rpm=cy.master_speed_rpm,
-        rise_master_deg=cy.rise_master_deg,
-        dwell_master_deg=cy.dwell_master_deg,
-        return_master_deg=cy.return_master_deg,
-        start_deg=cy.start_deg,
-    )

@@ -63,17 +63,30 @@ def torque(i_dm, i_qm, m):
 
 
 @njit(cache=True)
+def rates(i_dm, i_qm, v_d, v_q, omega, m):
+    """Everything of one state the time step needs: the one place E10-E18 are evaluated together.
+
+    Returns ``di_dm/dt, di_qm/dt`` [A/s] (E10/E11), the terminal current ``i_q``
+    [A] (E13), ``tau_m`` [N m] (E14), and ``P_pmsm, P_Cu, P_Fe`` [W] (E15,
+    E17, E18). :func:`powers` and the drive train's sub-step both read it.
+    """
+    did, diq = derivatives(i_dm, i_qm, v_d, v_q, omega, m)
+    i_d, i_q, i_dc, i_qc = terminal_currents(i_dm, i_qm, v_d, v_q, m)
+    tau = torque(i_dm, i_qm, m)
+    p_pmsm = 1.5 * (v_q * i_q + v_d * i_d)
+    p_cu = 1.5 * m[M_R] * (i_d * i_d + i_q * i_q)
+    p_fe = 1.5 * m[M_RC] * (i_dc * i_dc + i_qc * i_qc)
+    return did, diq, i_q, tau, p_pmsm, p_cu, p_fe
+
+
+@njit(cache=True)
 def powers(i_dm, i_qm, v_d, v_q, omega, m):
     """Power terms [W]: ``P_pmsm, P_mech, P_Cu, P_Fe, P_dq`` (E15-E18).
 
     ``P_pmsm = P_mech + P_Cu + P_Fe + P_dq`` holds identically.
     """
-    i_d, i_q, i_dc, i_qc = terminal_currents(i_dm, i_qm, v_d, v_q, m)
-    did, diq = derivatives(i_dm, i_qm, v_d, v_q, omega, m)
-    p_pmsm = 1.5 * (v_q * i_q + v_d * i_d)
-    p_mech = torque(i_dm, i_qm, m) * omega
-    p_cu = 1.5 * m[M_R] * (i_d * i_d + i_q * i_q)
-    p_fe = 1.5 * m[M_RC] * (i_dc * i_dc + i_qc * i_qc)
+    did, diq, _, tau, p_pmsm, p_cu, p_fe = rates(i_dm, i_qm, v_d, v_q, omega, m)
+    p_mech = tau * omega
     p_dq = 1.5 * (m[M_LD] * i_dm * did + m[M_LQ] * i_qm * diq)
     return p_pmsm, p_mech, p_cu, p_fe, p_dq
 

@@ -116,12 +116,8 @@ def default_state(cap, v_up):
 
 @njit(cache=True)
 def _rates(i_dm, i_qm, v_d, v_q, omega, m, r_inv):
-    did, diq = mot.derivatives(i_dm, i_qm, v_d, v_q, omega, m)
-    i_d, i_q, i_dc, i_qc = mot.terminal_currents(i_dm, i_qm, v_d, v_q, m)
-    tau = mot.torque(i_dm, i_qm, m)
-    p_pmsm = 1.5 * (v_q * i_q + v_d * i_d)
-    p_cu = 1.5 * m[mot.M_R] * (i_d * i_d + i_q * i_q)
-    p_fe = 1.5 * m[mot.M_RC] * (i_dc * i_dc + i_qc * i_qc)
+    """The motor's rates and powers (:func:`prototype.drivetrain.motor.rates`) and the conduction loss (E21)."""
+    did, diq, i_q, tau, p_pmsm, p_cu, p_fe = mot.rates(i_dm, i_qm, v_d, v_q, omega, m)
     p_cd = r_inv * i_q * i_q
     return did, diq, tau, p_pmsm, p_cu, p_fe, p_cd
 

@@ -52,6 +52,7 @@ __all__ = [
     "CamSegment",
     "Cam",
     "reference_cycle",
+    "cam_from_rig",
     "master_interval_duration",
     "CAM_FORMAT",
     "CAM_FORMAT_VERSION",
@@ -680,3 +681,16 @@ def __getattr__(name):
 
         return getattr(camtable, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def cam_from_rig(rig) -> Cam:
+    """The rig's reference cycle (its ``[cycle]``) with Poly5 laws: what a run uses when no law is given."""
+    cy = rig.cycle
+    return reference_cycle(
+        rise_deg=cy.rise_deg,
+        master_speed_rpm=cy.master_speed_rpm,
+        rise_master_deg=cy.rise_master_deg,
+        dwell_master_deg=cy.dwell_master_deg,
+        return_master_deg=cy.return_master_deg,
+        start_deg=cy.start_deg,
+    )
