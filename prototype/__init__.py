@@ -20,14 +20,14 @@ _KERNEL_SOURCES = ("mechanism/tables.py", "drivetrain/motor.py", "drivetrain/con
                    "machine.py")
 #: modules that do not change computed results (left out of the model digest); a name ending in "/" is a
 #: whole package (every module below it)
-_NON_MODEL_SOURCES = ("cli.py", "plots.py", "batch/", "store.py", "rigfile.py", "traces/", "identify/",
+_NON_MODEL_SOURCES = ("cli/", "plots.py", "batch/", "store.py", "rigfile.py", "traces/", "identify/",
                       "__init__.py", "__main__.py", "motion/camtable/", "progress.py", "studies/__init__.py", "studies/_common.py",
                       "studies/jred.py", "studies/payload.py", "studies/breakpoints.py", "studies/costs.py",
                       "studies/losses.py", "studies/robustness.py", "studies/global_search.py",
-                      "sizing_cli.py", "reoptimize.py", "machine_cli.py",
+                      "sizing_cli.py", "reoptimize.py", "machine_cli.py",  # sizing_cli, machine_cli: old import paths of cli/
                       "machine_opt.py",
                       # the design search only makes cases (their rigs are hashed in full): not the model
-                      "design.py", "design_cli.py", "studies/balancing.py", "studies/fourbar_design.py",
+                      "design.py", "studies/balancing.py", "studies/fourbar_design.py",
                       "studies/_designstudy.py", "studies/machine_bus.py")
 
 

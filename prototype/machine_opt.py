@@ -35,7 +35,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .errors import LawError, SimulationError
-from .machine import Machine, MachineError, MachineSimulation, load_machine
+from .defaults import STEP_S, SUBSTEPS
+from .machine import Machine, MachineError, MachineSimulation, limit_violations, load_machine
 from .progress import LINE
 
 log = logging.getLogger(__name__)
@@ -478,8 +479,6 @@ def optimize_machine(machine="two-axis", *, cost="energy", phases=True, laws=Fal
     }
     prob.close()
     if verify:
-        from .machine_cli import machine_summary, run_both
-
         for label, mach in (("initial", initial), ("optimal", optimal)):
             sh, se = run_both(mach, "multibody", cycles)
             summary[label] = _brief(machine_summary(mach, sh, se))
@@ -499,56 +498,33 @@ def _brief(s: dict) -> dict:
     return out
 
 
-def cmd_optimize(args):
-    """``prototype machine optimize``."""
-    from .cli import EXIT_NOT_ACCEPTABLE, EXIT_OK, _result, _say, output_folder, write_json
-    from .machine import machine_toml
+def run_both(machine, fidelity, cycles, step=STEP_S, substeps=SUBSTEPS):
+    """The machine on its own bus setting and the other one: ``(result, other)`` (the shared run first)."""
+    sim = MachineSimulation(machine, fidelity=fidelity, step=step, substeps=substeps)
+    try:
+        shared = sim.run(cycles, shared=True)
+        separate = sim.run(cycles, shared=False)
+    finally:
+        sim.close()
+    return shared, separate
 
-    if args.workers is not None and args.workers < 0:
-        raise MachineError(f"--workers {args.workers}: must be >= 0")
-    if not (args.phases or args.laws):
-        raise MachineError("nothing to optimise: give --phases, --laws or both")
-    machine = load_machine(args.machine)
-    with output_folder(args.out) as out:
-        log.info(f"optimising machine '{machine.name}' ({'phases' if args.phases else ''}"
-                 f"{' and ' if args.phases and args.laws else ''}{'laws' if args.laws else ''}, cost {args.cost}) ...")
-        run = optimize_machine(machine, cost=args.cost, phases=args.phases, laws=args.laws,
-                               breakpoints=args.breakpoints, max_iterations=args.max_iterations,
-                               workers=args.workers, progress=not args.quiet)
-    s = run["summary"]
-    laws = {}
-    if args.laws:
-        for ax in run["optimal"].axes:
-            name = f"law_{ax.name}.json"
-            ax.cam.save(out / name)
-            laws[ax.name] = str((out / name).resolve())
-    (out / "machine.toml").write_text(machine_toml(run["optimal"], laws))
-    write_json(out / "summary.json", s)
-    write_json(out / "history.json", run["history"])
-    if not args.no_figures:
-        from . import plots
-        from .machine_cli import run_both
 
-        sh, se = run_both(run["optimal"], "multibody", 2)
-        plots.machine_figure(sh, out / "machine.png", separate=se)
-    _result(args, s)
-    i, o = s.get("initial", {}), s.get("optimal", {})
-    if i and o:
-        _say(args, f"machine {s['machine']}, cost {s['cost']} ({s['variables']['n']} variables): "
-                   f"{'success' if s['success'] else 'not converged'}: {s['message']}")
-        for label, key, unit in (("grid energy", "grid_energy_J", "J"), ("peak grid power", "peak_grid_power_W", "W"),
-                                 ("brake resistor", "drain_resistor_J", "J")):
-            _say(args, f"  {label:16s} {i[key]:9.3f} -> {o[key]:9.3f} {unit} (shared bus, multibody)")
-        _say(args, f"  separate buses   {i['separate_buses_grid_energy_J']:9.3f} -> "
-                   f"{o['separate_buses_grid_energy_J']:9.3f} J")
-        _say(args, "  phases [master deg]: " + ", ".join(f"{k} {i['phases_deg'][k]:g} -> {v:.2f}"
-                                                        for k, v in o["phases_deg"].items()))
-        _say(args, f"  {s['iterations']} iterations, {s['evaluations']} evaluations, {s['wall_time_s']:.1f} s")
-    _say(args, f"wrote {out / 'summary.json'}, machine.toml" + (", law_<axis>.json" if args.laws else "")
-         + ", history.json" + ("" if args.no_figures else ", machine.png"))
-    ok = s["success"] and o.get("limits_ok", True)
-    if not ok:
-        log.warning(f"machine '{machine.name}': the optimisation did not end at a feasible optimum ({s['message']})"
-                    if not s["success"] else f"machine '{machine.name}': the optimum breaches a limit on multibody")
-        return EXIT_NOT_ACCEPTABLE
-    return EXIT_OK
+def machine_summary(machine, shared, separate):
+    """summary.json of a machine: the file's bus setting at the top, both settings' figures, limits."""
+    main, other = (shared, separate) if machine.shared else (separate, shared)
+    out = main.summary()
+    s_last, o_last = separate.per_cycle[-1], shared.per_cycle[-1]
+    out["separate_buses_grid_energy_J"] = s_last["grid_energy_J"]
+    out["separate_buses_peak_grid_power_W"] = s_last["peak_grid_power_W"]
+    out["separate_buses_drain_resistor_J"] = s_last["drain_resistor_J"]
+    out["shared_bus_grid_energy_J"] = o_last["grid_energy_J"]
+    out["shared_bus_peak_grid_power_W"] = o_last["peak_grid_power_W"]
+    out["shared_bus_drain_resistor_J"] = o_last["drain_resistor_J"]
+    out["shared_bus_saving_J"] = s_last["grid_energy_J"] - o_last["grid_energy_J"]
+    # the other bus setting's full figures (axes included)
+    out["separate_buses" if other is separate else "shared_bus"] = {k: v for k, v in other.summary().items()
+                                                                    if k != "per_cycle"}
+    violations = limit_violations(main)
+    out["limits_ok"] = not violations
+    out["limit_violations"] = violations
+    return out

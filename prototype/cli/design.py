@@ -6,6 +6,10 @@ from __future__ import annotations
 
 import logging
 
+from .options import _add_output, _apply_sets
+from .output import _print_json, _say, output_folder
+from .status import EXIT_INTERRUPTED, EXIT_NOT_ACCEPTABLE, EXIT_OK
+
 log = logging.getLogger(__name__)
 
 
@@ -47,8 +51,6 @@ def add_design_parser(sub):
     p.add_argument("--no-verify", action="store_true",
                    help="skip the verification of the original and the best design on the multibody prototype")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    from .cli import _add_output
-
     _add_output(p, "print design.json on stdout instead of text")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", dest="sets",
                    help="change a rig parameter of the original design (repeatable), like 'prototype simulate --set'")
@@ -57,10 +59,9 @@ def add_design_parser(sub):
 
 
 def cmd_design(args):
-    from .batch import BatchError
-    from .cli import EXIT_INTERRUPTED, EXIT_NOT_ACCEPTABLE, EXIT_OK, _apply_sets, _print_json, _say, output_folder
-    from .design import DesignError, DesignProblem, parse_vary, run_design
-    from .rig import load_rig
+    from ..batch import BatchError
+    from ..design import DesignError, DesignProblem, parse_vary, run_design
+    from ..rig import load_rig
 
     if args.workers is not None and args.workers < 0:
         raise BatchError(f"--workers {args.workers}: must be >= 0")

@@ -1,0 +1,118 @@
+"""``prototype cam export``: one cycle of a law.json as a cam table a drive or PLC imports."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import PrototypeError
+from .options import _Parser, _add_output, _positive_float, _positive_int
+from .output import _result, _say
+from .status import EXIT_OK
+
+
+def add_cam_parser(sub):
+    """``prototype cam export``: the format, the number of points or the error, units, the output file."""
+    p = sub.add_parser("cam", help="cam tables for drives and PLCs (TwinCAT, SEW MOVI-C, Rockwell Logix, CSV)")
+    cam_sub = p.add_subparsers(dest="cam_command", required=True, parser_class=_Parser)
+    e = cam_sub.add_parser("export", help="write a law.json as a cam table a drive or PLC imports",
+                           description="Write one cycle of a law.json as a cam table. Formats: generic (CSV "
+                                       "master/slave, linear), xyva (CSV with derivatives, quintic), twincat "
+                                       "(ARRAY OF MC_MotionFunctionPoint, Structured Text), sew (MOVI-C curve point "
+                                       "table), rockwell (Logix CAM array, L5X). See docs/camtables.md.")
+    e.add_argument("law", metavar="LAW.json", help="a law.json (prototype optimize / Cam.save)")
+    e.add_argument("--format", default="generic", choices=_table_formats(), help="table format (default generic)")
+    g = e.add_mutually_exclusive_group()
+    g.add_argument("--points", type=_positive_int, default=None, metavar="N", help="exactly N points")
+    g.add_argument("--max-error-deg", type=_positive_float, default=None, metavar="E",
+                   help="largest interpolation error [deg of the slave] (default 1e-3 linear, 1e-6 quintic tables)")
+    g.add_argument("--max-error-mm", type=_positive_float, default=None, metavar="E",
+                   help="largest interpolation error [mm] with --slave-unit mm (default 1e-3 linear, 1e-6 quintic)")
+    e.add_argument("--equidistant", action="store_true", help="equally spaced master points")
+    e.add_argument("--master-unit", choices=("deg", "counts"), default="deg", help="master unit (default deg)")
+    e.add_argument("--slave-unit", choices=("deg", "mm", "counts"), default="deg",
+                   help="slave unit (default deg; mm: slider travel from top dead centre, needs --rig)")
+    e.add_argument("--counts-per-rev", type=float, default=None, metavar="N",
+                   help="encoder counts per revolution, for the counts units")
+    e.add_argument("--rig", default=None, help="rig whose kinematics give the slider travel (--slave-unit mm)")
+    e.add_argument("--max-points", type=_positive_int, default=None, metavar="N",
+                   help="largest number of points (default: the format's; sew 1024)")
+    e.add_argument("--sew-separator", choices=("tab", "semicolon"), default="tab",
+                   help="separator of the sew format (default tab)")
+    e.add_argument("--tag-name", default="CamPoints", help="name of the CAM array tag (rockwell; default CamPoints)")
+    _add_output(e, "print the export report as JSON")
+    e.add_argument("--out", default=None, metavar="FILE",
+                   help="output file (default: cam_<format>.<ext> next to LAW.json)")
+    return p
+
+
+def _table_formats():
+    from ..motion.camtable import FORMATS
+
+    return FORMATS
+
+
+def _slider_travel_map(rig_name, cam):
+    """The rig's output coordinate (``[output]``, e.g. the slider travel) over the cam's input range, in metres.
+
+    Glue to the mechanism model: the exact position analysis of the linkage on a
+    fine input-angle grid, handed to :meth:`SlaveMap.from_samples`.
+    """
+    import math
+
+    import numpy as np
+
+    from ..kernel import pack
+    from ..mechanism.kinematics import output_series
+    from ..motion.camtable import SlaveMap
+    from ..rig import load_rig
+    from ..simulation import cam_range
+
+    rig = load_rig(rig_name)
+    if rig.linkage.output is None or rig.linkage.output.direction is None:
+        raise PrototypeError(f"rig '{rig.name}': --slave-unit mm needs an [output] with a direction (a travel) in the "
+                             "rig file")
+    lo, hi = cam_range(cam)
+    build = pack(rig, (lo, hi), 62.5e-6)
+    step = 1e-3  # [rad]; a grid through the output's reference angle, so that the travel is exactly 0 there
+    ref = rig.linkage.output.theta_ref
+    k = np.arange(math.floor((lo - 0.05 - ref) / step), math.ceil((hi + 0.05 - ref) / step) + 1)
+    theta = ref + k * step
+    travel = output_series(rig.linkage, build.configurations, theta)[0]
+    return SlaveMap.from_samples(theta, travel, f"{rig.linkage.output.label} (rig {rig.name})")
+
+
+def _cmd_cam(args):
+    from ..motion.cam import Cam
+    from ..motion.camtable import TableUnits, default_extension, export_cam_table
+
+    if args.slave_unit == "mm" and args.rig is None:
+        raise PrototypeError("--slave-unit mm needs the rig: --rig NAME (the slider travel comes from its kinematics)")
+    if args.rig is not None and args.slave_unit != "mm":
+        raise PrototypeError(f"--rig {args.rig} is only used with --slave-unit mm (slider travel)")
+    if args.max_error_mm is not None and args.slave_unit != "mm":
+        raise PrototypeError(f"--max-error-mm {args.max_error_mm:g} needs --slave-unit mm; "
+                             f"with --slave-unit {args.slave_unit} use --max-error-deg")
+    if args.max_error_deg is not None and args.slave_unit == "mm":
+        raise PrototypeError(f"--max-error-deg {args.max_error_deg:g} with --slave-unit mm: use --max-error-mm")
+    if args.counts_per_rev is None and "counts" in (args.master_unit, args.slave_unit):
+        raise PrototypeError("the counts unit needs --counts-per-rev N (encoder counts per revolution)")
+    if args.counts_per_rev is not None and not args.counts_per_rev > 0:
+        raise PrototypeError(f"--counts-per-rev {args.counts_per_rev:g}: must be > 0 counts per revolution")
+    if args.counts_per_rev is not None and "counts" not in (args.master_unit, args.slave_unit):
+        raise PrototypeError(f"--counts-per-rev {args.counts_per_rev:g} is only used with a counts unit")
+    cam = Cam.load(args.law)
+    units = TableUnits(master=args.master_unit, slave=args.slave_unit, counts_per_rev=args.counts_per_rev,
+                       slave_map=_slider_travel_map(args.rig, cam) if args.slave_unit == "mm" else None)
+    tolerance = args.max_error_mm
+    if args.max_error_deg is not None:
+        tolerance = args.max_error_deg * (1.0 if args.slave_unit == "deg" else units.counts_per_rev / 360.0)
+    out = Path(args.out) if args.out else Path(args.law).parent / f"cam_{args.format}{default_extension(args.format)}"
+    report = export_cam_table(cam, out, args.format, n_points=args.points, tolerance=tolerance,
+                              max_points=args.max_points, equidistant=args.equidistant, units=units,
+                              separator=args.sew_separator, tag_name=args.tag_name,
+                              tolerance_name="--max-error-mm" if args.slave_unit == "mm" else "--max-error-deg")
+    _result(args, report)
+    _say(args, f"wrote {out}: {report['format']} table, {report['points']} points, "
+               f"master {args.master_unit} 0..{report['master_range'][1]:g}, slave {args.slave_unit}, "
+               f"{report['interpolation'].replace('_', ' ')} interpolation error "
+               f"{report['max_interpolation_error']:.3g} {report['error_unit']}")
+    return EXIT_OK

@@ -1,0 +1,182 @@
+"""``prototype optimize`` (SQP-optimal cam segments for one cost) and ``prototype pareto`` (the energy / peak-power front)."""
+from __future__ import annotations
+
+import logging
+
+from ..defaults import FIDELITIES
+from .options import _add_output, _add_rig, _add_set, _load_rig, _positive_int
+from .output import _result, _say, output_folder, write_json
+from .status import EXIT_NOT_ACCEPTABLE, EXIT_OK
+
+log = logging.getLogger(__name__)
+
+
+def add_optimize_parser(sub):
+    """``prototype optimize``: cost, spline, starts, iterations, gradients and the limits."""
+    p = sub.add_parser("optimize", help="SQP-optimise the free cam segments for a cost; verify on multibody")
+    _add_rig(p)
+    p.add_argument("--cost", default="energy", help="energy (default), peak_power, torque_rms or torque_peak")
+    p.add_argument("--spline", default="cubic", help="cubic (default) or quintic breakpoint splines")
+    p.add_argument("--breakpoints", type=int, default=10, metavar="N", help="subintervals per free segment, > 3 (default 10)")
+    p.add_argument("--fidelity", choices=FIDELITIES, default="reduced",
+                   help="fidelity of the optimisation (default reduced); polish and verification use multibody")
+    p.add_argument("--starts", type=_positive_int, default=1, metavar="K", help="SLSQP starts: Poly5 + K-1 perturbed (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the multi-start perturbations (default 0)")
+    p.add_argument("--cycle", type=int, default=0, help="cycle the cost is evaluated on (default 0: the first from rest)")
+    p.add_argument("--max-iterations", type=_positive_int, default=100, help="SLSQP iterations per start (default 100)")
+    p.add_argument("--polish-iterations", type=int, default=3,
+                   help="multibody polish: rounds of the measured correction (exact gradients) or SLSQP iterations "
+                        "(finite differences); default 3")
+    p.add_argument("--gradients", choices=("exact", "finite-difference"), default="exact",
+                   help="derivatives of the simulated outputs: exact (tangent-linear reduced model, default) or "
+                        "finite-difference (central differences)")
+    _add_tracking_and_torque_limits(p)
+    p.add_argument("--max-speed", type=float, default=None, metavar="RAD_S", help="w_max [rad/s] (default: 3 x Poly5 peak)")
+    p.add_argument("--max-acceleration", type=float, default=None, metavar="RAD_S2", help="alpha_max [rad/s^2] (default: 3 x Poly5 peak)")
+    p.add_argument("--max-jerk", type=float, default=None, metavar="RAD_S3", help="jerk_max [rad/s^3] (default: 3 x Poly5 peak)")
+    p.add_argument("--max-winding-temperature-c", type=float, default=None, metavar="DEGC",
+                   help="steady winding temperature of the cost cycle <= DEGC (needs the motor's thermal data in "
+                        "the rig's [motor]; default: not imposed)")
+    p.add_argument("--ambient-c", type=float, default=None, metavar="DEGC",
+                   help="ambient of --max-winding-temperature-c (default 40)")
+    _add_output(p, "print the summary (summary.json) on stdout instead of text")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    _add_set(p)
+    p.add_argument("--out", default="out/optimize", metavar="DIR", help="output folder (default out/optimize)")
+    return p
+
+
+def add_pareto_parser(sub):
+    """``prototype pareto``: points of the sweep, spline, starts, workers and the limits."""
+    p = sub.add_parser("pareto", help="energy / peak-power Pareto front: energy minimised under peak-power caps, "
+                                      "each point verified on multibody")
+    _add_rig(p)
+    p.add_argument("--points", type=_positive_int, default=10, metavar="N", help="caps of the sweep, 2 to 100 (default 10)")
+    p.add_argument("--spline", default="cubic", help="cubic (default) or quintic breakpoint splines")
+    p.add_argument("--breakpoints", type=int, default=10, metavar="N", help="subintervals per free segment, > 3 (default 10)")
+    p.add_argument("--starts", type=_positive_int, default=3, metavar="K",
+                   help="SLSQP starts of the peak-power optimum: Poly5 + K-1 perturbed (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbed starts (default 0)")
+    p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
+                   help="worker processes (the two optima, then the two chains side by side; default 1)")
+    p.add_argument("--max-iterations", type=_positive_int, default=100, help="SLSQP iterations per solve (default 100)")
+    _add_tracking_and_torque_limits(p)
+    _add_output(p, "print pareto.json on stdout instead of the table")
+    p.add_argument("--no-figures", action="store_true", help="skip the figure")
+    _add_set(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    return p
+
+
+def _add_tracking_and_torque_limits(p):
+    """``--max-tracking-error-deg`` and ``--max-torque`` (optimize and pareto)."""
+    p.add_argument("--max-tracking-error-deg", type=float, default=None, metavar="DEG", help="eps_max [deg] (default: rig, 0.5)")
+    p.add_argument("--max-torque", type=float, default=None, metavar="NM", help="tau_max [N m] (default: peak |tau_m| of Poly5)")
+
+
+def _cmd_optimize(args):
+    from ..costs import InfeasibleLimitsError
+    from ..motion.camtable import export_point_table, export_xyva_table
+    from ..optimize import optimize, summary_dict
+
+    limits = {
+        "tracking_error_deg": args.max_tracking_error_deg,
+        "torque": args.max_torque,
+        "speed": args.max_speed,
+        "acceleration": args.max_acceleration,
+        "jerk": args.max_jerk,
+        "winding_temperature_c": args.max_winding_temperature_c,
+        "ambient_c": args.ambient_c,
+    }
+    rig = _load_rig(args)
+    with output_folder(args.out) as out:
+        try:
+            res = optimize(
+                rig, cost=args.cost, spline=args.spline, breakpoints=args.breakpoints, fidelity=args.fidelity,
+                starts=args.starts, limits={k: v for k, v in limits.items() if v is not None}, verify=True,
+                progress=not args.quiet, seed=args.seed, cycle=args.cycle, max_iterations=args.max_iterations,
+                polish_iterations=args.polish_iterations, gradients=args.gradients,
+            )
+        except InfeasibleLimitsError as exc:
+            if exc.result is None:  # refused before any evaluation (limits no law can meet): bad input
+                raise
+            res = exc.result  # the solve ran: report its least-violation point (exit 1 below)
+            res.message = str(exc)
+    summary = summary_dict(res)
+    summary["reported_point"] = "least violation" if not any(r["feasible"] for r in res.starts) else "best feasible"
+    thermal = _winding_report(res)
+    if thermal is not None:
+        summary["winding_temperature"] = thermal
+    write_json(out / "summary.json", summary)
+    write_json(out / "history.json", res.history, indent=None)
+    res.cam.save(out / "law.json")
+    export_point_table(res.cam, out / "cam_points.csv")
+    export_xyva_table(res.cam, out / "cam_xyva.csv")
+    if not args.no_figures and res.optimal_result is not None:
+        from .. import plots
+
+        plots.optimize_figures(res.initial_cam, res.cam, res.initial_result, res.optimal_result, out)
+    c0 = res.initial["per_cycle"][res.cycle] if res.initial else None
+    c1 = res.optimal["per_cycle"][res.cycle] if res.optimal else None
+    _result(args, summary)
+    _say(args, f"cost {res.cost} ({res.spline}, n = {res.breakpoints}, {res.fidelity}, start {res.start + 1} of "
+               f"{len(res.starts)} {'won' if res.feasible else 'least violation'}): "
+               f"{'success' if res.success else 'FAILED'}: {res.message}")
+    if c0 is not None and c1 is not None:
+        rel = summary["relative_change"]
+        _say(args, f"  on {res.verified_on}: grid energy {c0['grid_energy_J']:.3f} -> {c1['grid_energy_J']:.3f} J "
+                   f"({100 * rel['grid_energy_J']:+.1f} %), peak grid power {c0['peak_grid_power_W']:.1f} -> "
+                   f"{c1['peak_grid_power_W']:.1f} W ({100 * rel['peak_grid_power_W']:+.1f} %)")
+    if thermal is not None:
+        _say(args, f"  steady winding temperature of cycle {res.cycle} on {res.verified_on}: "
+                   f"{thermal['initial_C']:.1f} -> {thermal['optimal_C']:.1f} degC (limit {thermal['limit_C']:g} degC "
+                   f"at {thermal['ambient_C']:g} degC ambient)")
+    _say(args, f"  {res.nit} iterations, {res.nfev} evaluations, {res.wall_time_s:.1f} s; active constraints: "
+         + (", ".join(sorted({a['constraint'] for a in res.active_constraints})) or "none"))
+    _say(args, f"wrote {out / 'summary.json'}, law.json"
+         + (" (the least-violation point)" if not res.feasible else "")
+         + ", cam_points.csv, cam_xyva.csv, history.json" + ("" if args.no_figures else " and figures"))
+    if not res.success:
+        log.warning(f"the optimisation did not succeed: {res.message}"
+                    + ("" if res.feasible else " (law.json is the least-violation point)"))
+        return EXIT_NOT_ACCEPTABLE
+    return EXIT_OK
+
+
+def _winding_report(res):
+    """Steady winding temperature of the Poly5 and the optimal law (cost cycle) when it was limited."""
+    lim = res.limits
+    if lim.winding_temperature is None or res.optimal_result is None or res.initial_result is None:
+        return None
+    from ..sizing import cycle_mean_losses
+
+    model = lim.thermal
+    temps = {k: model.temperature(*cycle_mean_losses(r, res.cycle))
+             for k, r in (("initial_C", res.initial_result), ("optimal_C", res.optimal_result))}
+    return {"limit_C": lim.winding_temperature, "ambient_C": model.ambient_c, "cycle": res.cycle, **temps,
+            "margin_K": lim.winding_temperature - temps["optimal_C"], "network": model.how}
+
+
+def _cmd_pareto(args):
+    from ..optimize.pareto import pareto_front
+
+    limits = {"tracking_error_deg": args.max_tracking_error_deg, "torque": args.max_torque}
+    rig = _load_rig(args)
+    with output_folder(args.out) as out:
+        res = pareto_front(rig, points=args.points, spline=args.spline, breakpoints=args.breakpoints,
+                           limits={k: v for k, v in limits.items() if v is not None}, workers=args.workers,
+                           peak_starts=args.starts, seed=args.seed, max_iterations=args.max_iterations,
+                           progress=not args.quiet)
+        res.write(out, figures=not args.no_figures)
+    _result(args, res.to_dict())
+    _say(args, res.table())
+    front = res.front
+    _say(args, f"front of rig '{res.rig}': {len(front)} of {len(res.points)} points feasible and non-dominated, "
+               f"{front[0]['peak_grid_power_W']:.1f} W / {front[0]['grid_energy_J']:.3f} J to "
+               f"{front[-1]['peak_grid_power_W']:.1f} W / {front[-1]['grid_energy_J']:.3f} J; {res.wall_time_s:.1f} s"
+               if front else f"no feasible point on the front of rig '{res.rig}' ({res.wall_time_s:.1f} s)")
+    _say(args, f"wrote {out / 'pareto.csv'}, pareto.json, point_*/law.json" + ("" if args.no_figures else ", pareto.png"))
+    if not front:
+        log.warning(f"no feasible, non-dominated point on the front of rig '{res.rig}'")
+        return EXIT_NOT_ACCEPTABLE
+    return EXIT_OK

@@ -1,0 +1,168 @@
+"""``prototype rig`` (bundled rigs, a rig's parameters with units), ``mesh`` and ``cad`` (mass properties)."""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from ..errors import PrototypeError
+from .options import _add_output
+from .output import _result, _say
+from .status import EXIT_NOT_ACCEPTABLE, EXIT_OK
+
+log = logging.getLogger(__name__)
+
+
+def add_mesh_parser(sub):
+    """``prototype mesh``: a mesh file, its mass or density, units and a reference point."""
+    p = sub.add_parser("mesh", help="mass properties of a mesh file")
+    p.add_argument("path")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--mass", type=float, metavar="KG")
+    g.add_argument("--density", type=float, metavar="KG_M3")
+    p.add_argument("--units", default="m", help="units of the mesh coordinates: m or mm (default m)")
+    p.add_argument("--about", type=float, nargs=3, metavar=("X", "Y", "Z"), help="also the inertia about this point [m]")
+    _add_output(p)
+    return p
+
+
+def add_cad_parser(sub):
+    """``prototype cad``: an assembly file, density, units, the motion plane, the STEP tessellation."""
+    p = sub.add_parser("cad", help="parts of a CAD assembly (STEP, glTF/GLB): names, volumes, repairs, mass properties")
+    p.add_argument("assembly", metavar="ASSEMBLY", help="a .step/.stp (needs the [cad] extra), .glb or .gltf file")
+    p.add_argument("--density", type=float, default=None, metavar="KG_M3",
+                   help="density of every part [kg/m^3] (default 7850, steel)")
+    p.add_argument("--units", choices=("mm", "m"), default=None,
+                   help="take the file's numbers in this unit (default: the unit the file declares)")
+    p.add_argument("--plane", default="x-y", metavar="PLANE",
+                   help="motion plane: x-y, y-z, z-x or a normal vector NX,NY,NZ (default x-y)")
+    p.add_argument("--tol-linear-mm", type=float, default=None, metavar="MM",
+                   help="STEP tessellation: largest facet-to-surface distance [mm] (default 0.01)")
+    p.add_argument("--tol-angular-deg", type=float, default=None, metavar="DEG",
+                   help="STEP tessellation: largest angle between facets of a curved face [deg] (default 28.6)")
+    _add_output(p)
+    return p
+
+
+def add_rig_parser(sub):
+    """``prototype rig``: list or show rigs, or write a starting rig file for a CAD assembly."""
+    p = sub.add_parser("rig", help="list bundled rigs or show a rig's parameters (with units) and consistency report")
+    p.add_argument("rig", nargs="?")
+    p.add_argument("--from-cad", metavar="ASSEMBLY", default=None,
+                   help="write a starting rig file for a CAD assembly (STEP, glTF/GLB) to --out")
+    p.add_argument("--density", type=float, default=7850.0, metavar="KG_M3", help="with --from-cad: default density")
+    p.add_argument("--out", metavar="RIG.toml", default=None, help="with --from-cad: the rig file to write")
+    _add_output(p)
+    return p
+
+
+def _cmd_mesh(args):
+    from .. import cad
+
+    report = cad.mesh_report(args.path, units=args.units, mass=args.mass, density=args.density, about=args.about)
+    _result(args, report)
+    _say(args, cad.format_mesh_report(report))
+    return EXIT_OK
+
+
+def _cmd_cad(args):
+    import math
+
+    from .. import cadasm
+
+    plane = args.plane
+    if "," in plane:
+        try:
+            plane = [float(v) for v in plane.split(",")]
+        except ValueError:
+            raise cadasm.CadError(f"--plane {args.plane!r}: a normal vector is three numbers NX,NY,NZ") from None
+    plane = cadasm.motion_plane(plane)  # checked before the (long) load
+    options = {}
+    if args.tol_linear_mm is not None:
+        options["tol_linear_m"] = args.tol_linear_mm * 1e-3
+    if args.tol_angular_deg is not None:
+        options["tol_angular_rad"] = math.radians(args.tol_angular_deg)
+    density = cadasm.DEFAULT_DENSITY_KG_M3 if args.density is None else args.density
+    cadasm._positive("--density", "density", density, "kg/m^3")
+    assembly = cadasm.load_assembly(args.assembly, units=args.units, **options)
+    report = cadasm.assembly_report(assembly, density=density, plane=plane)
+    _result(args, report)
+    _say(args, cadasm.format_assembly_report(report))
+    open_parts = [entry["name"] for entry in report["parts"] if not entry["closed"]]
+    if open_parts:
+        log.warning(f"{len(open_parts)} part(s) not closed solids after repair: {', '.join(open_parts)}")
+        return EXIT_NOT_ACCEPTABLE
+    return EXIT_OK
+
+
+def _unit_of(key, flat):
+    """The unit of a ``prototype rig`` key, from the rig schema's field metadata (``'-'``: dimensionless).
+
+    Joint friction keys take the unit of their joint's type (revolute: ``N m``, ``N m s``, ``rad/s``;
+    prismatic: ``N``, ``N s/m``, ``m/s``); a pose is ``[m, m, deg]``; text and switches have none (``''``).
+    """
+    from ..rig import field_meta
+
+    value = flat.get(key)
+    if isinstance(value, (str, bool)):
+        return ""
+    parts = key.split(".")
+    if parts[0] == "properties":  # resolved mass properties: properties.BODY.mass|com|inertia_at_com
+        return {"mass": "kg", "com": "m", "inertia_at_com": "kg m^2"}.get(parts[-1], "")
+    if parts[0] == "bodies" and len(parts) == 4 and parts[2] == "points":  # bodies.NAME.points.POINT
+        return "m"
+    if parts[-1] == "pose":
+        return "m, m, deg"
+    f = field_meta(key)
+    if f is None or (value is None and not f.metadata.get("unit")):
+        return "" if value is None else "-"
+    unit = f.metadata.get("unit") or "-"
+    if " or " in unit and parts[0] == "joints":  # 'N m or N': the joint's type decides
+        revolute, prismatic = unit.split(" or ")
+        unit = revolute if flat.get(f"joints.{parts[1]}.type") == "revolute" else prismatic
+    return unit
+
+
+def _cmd_rig(args):
+    from ..rig import bundled_rigs, consistency_report, format_consistency_report, load_rig
+
+    if args.from_cad is not None:
+        return _rig_from_cad(args)
+    if args.rig is None:
+        rigs = [(name, load_rig(name).description) for name in bundled_rigs()]
+        _result(args, {"rigs": [{"name": n, "description": d} for n, d in rigs]})
+        for name, description in rigs:
+            _say(args, f"{name:16s} {description}")
+        return EXIT_OK
+    rig = load_rig(args.rig)
+    flat = rig.to_flat_dict()
+    units = {k: _unit_of(k, flat) for k in flat}
+    rows = consistency_report(rig)
+    _result(args, {"rig": rig.name, "description": rig.description, "file": str(rig.path) if rig.path else None,
+                   "parameters": {k: {"value": v, "unit": units[k] or None} for k, v in flat.items()},
+                   "notes": list(rig.notes), "consistency": rows})
+    for k, v in flat.items():
+        unit = units[k]
+        shown = "-" if v is None else v
+        _say(args, f"{k:44s} {shown}" + (f"  [{unit}]" if unit else ""))
+    for n in rig.notes:
+        _say(args, f"note: {n}")
+    _say(args)
+    _say(args, format_consistency_report(rig, rows))
+    return EXIT_OK
+
+
+def _rig_from_cad(args):
+    from ..rig import template_from_assembly
+
+    if args.out is None:
+        raise PrototypeError("--from-cad needs --out RIG.toml (the rig file to write)")
+    out = Path(args.out)
+    if out.exists():
+        raise PrototypeError(f"--out {str(out)!r}: exists; choose a new file (nothing is overwritten)")
+    if not (args.density > 0 and args.density < 1e5):
+        raise PrototypeError(f"--density {args.density!r}: must be a density in kg/m^3 (> 0)")
+    text = template_from_assembly(args.from_cad, out, density=args.density)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text, encoding="utf-8")
+    print(f"wrote {out}: one body per part; fill in the joints and the driven joint, then: prototype rig {out}")
+    return 0

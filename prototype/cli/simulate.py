@@ -1,0 +1,161 @@
+"""``prototype simulate`` (cycles of a motion on a rig) and ``prototype check`` (the model check of a rig)."""
+from __future__ import annotations
+
+import contextlib
+import logging
+
+from ..defaults import FIDELITIES, FIDELITY, STEP_S, SUBSTEPS
+from .options import _add_output, _add_rig, _add_set, _load_rig, _positive_float, _positive_int, _step
+from .output import _result, _say, output_folder, write_json
+from .status import EXIT_NOT_ACCEPTABLE, EXIT_OK
+
+log = logging.getLogger(__name__)
+
+
+def add_simulate_parser(sub):
+    """``prototype simulate``: options of the run, the figures and the output folder."""
+    p = sub.add_parser("simulate", help="simulate cycles of a motion on a rig; writes summary, time series, figures")
+    _add_rig(p)
+    p.add_argument("--law", default="poly5", help="'poly5' (the rig's reference cycle) or a law.json file")
+    p.add_argument("--payload", type=_positive_float, default=None, metavar="KG", help="payload mass [kg]")
+    p.add_argument("--cycles", type=_positive_int, default=1)
+    p.add_argument("--fidelity", choices=FIDELITIES, default=FIDELITY)
+    p.add_argument("--step", type=_step, default=STEP_S, help=f"mechanical step [s] (default {STEP_S * 1e6:g}e-6)")
+    p.add_argument("--substeps", type=_positive_int, default=SUBSTEPS,
+                   help=f"electrical sub-steps per step (default {SUBSTEPS})")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-stability-check", action="store_true",
+                   help="simulate even if the linearised cascade check fails (it ignores friction damping)")
+    _add_set(p)
+    _add_output(p, "print the summary (summary.json) on stdout instead of text")
+    p.add_argument("--out", required=True, metavar="DIR")
+    return p
+
+
+def add_check_parser(sub):
+    """``prototype check``: a rig and the folder of the step-response figure."""
+    p = sub.add_parser("check", help="model check of a rig: mesh consistency, controller stability, time grid")
+    p.add_argument("rig", nargs="?", default="paper")
+    _add_output(p)
+    p.add_argument("--step-responses", metavar="DIR", help="also plot each loop's closed-loop step response into DIR")
+    _add_set(p)
+    return p
+
+
+def _cmd_simulate(args):
+    from .. import guards
+    from ..limitcheck import format_violations, limits_report
+    from ..motion.cam import Cam
+    from ..simulation import Simulation, cam_from_rig
+
+    rig = _load_rig(args)
+    cam = cam_from_rig(rig) if args.law == "poly5" else Cam.load(args.law)
+    sim = Simulation(rig, cam, fidelity=args.fidelity, step=args.step, substeps=args.substeps,
+                     check_stability=not args.no_stability_check)
+    try:
+        with output_folder(args.out) as out:
+            guards.check_run(cam, args.cycles, sim.step, sim.substeps)  # refuse before the progress line
+            if not args.no_stability_check:
+                sim.assert_stable()
+            log.info(f"simulating {args.cycles} cycle(s) of {cam.cycle_time:g} s on rig '{rig.name}' ({args.fidelity}) ...")
+            result = sim.run(cycles=args.cycles)
+    finally:
+        sim.close()
+    result.save(out)
+    cam.save(out / "law.json")  # the law that ran: `prototype cam export DIR/law.json`, `simulate --law`
+    summary = result.summary()
+    summary.update(limits_report(result, rig))  # after Result.save: the same summary plus the limit check
+    write_json(out / "summary.json", summary)
+    if not args.no_figures:
+        from .. import plots
+
+        plots.simulation_figures(result, out)
+    _result(args, summary)
+    _print_summary(args, summary)
+    _say(args, f"wrote {out / 'summary.json'}, {out / 'timeseries.csv'}, law.json"
+         + ("" if args.no_figures else " and figures"))
+    if not summary["limits_ok"]:
+        log.warning(f"limits breached on rig '{rig.name}': "
+                    f"{format_violations(summary['limit_violations'])} (see limit_violations in summary.json)")
+        return EXIT_NOT_ACCEPTABLE
+    return EXIT_OK
+
+
+def _print_summary(args, s):
+    def line(c, label):
+        L = c["losses_J"]
+        return (
+            f"{label:>14s}: grid energy {c['grid_energy_J']:8.3f} J   peak grid power {c['peak_grid_power_W']:8.1f} W   "
+            f"max tracking error {c['max_tracking_error_deg']:.3f} deg   max v_dc {c['max_dc_bus_voltage_V']:.1f} V   "
+            f"ledger residual {c['ledger_residual_rel']:.1e}\n{'':16s}losses [J]: "
+            + ", ".join(f"{k} {v:.3f}" for k, v in L.items())
+        )
+
+    _say(args, line(s, "first cycle"))
+    if s["cycles"] > 1:
+        _say(args, line(s["settled_cycle"], "last cycle"))
+
+
+def _cmd_check(args):
+    from .. import guards
+    from ..rig import consistency_report, format_consistency_report
+    from ..simulation import Simulation
+
+    rig = _load_rig(args)
+    with contextlib.ExitStack() as stack:
+        out = stack.enter_context(output_folder(args.step_responses, "--step-responses")) if args.step_responses \
+            else None
+        rows = consistency_report(rig)
+        sim = Simulation(rig, fidelity="reduced")
+        loops = sim.stability()
+        grid = guards.cycle_grid(sim.cam.cycle_time, sim.step, sim.substeps, sim.cam.master_speed_rpm)
+        stable = all(l.stable for l in loops)
+        fits = grid["whole"] and grid["bytes_per_cycle"] <= guards.MAX_RUN_BYTES
+        ok = stable and fits
+        _result(args, {
+            "rig": rig.name,
+            "bodies": rows,
+            "stability": [
+                {"loop": l.loop, "stable": l.stable, "reason": l.reason, "worst_spectral_radius": l.worst,
+                 "worst_inertia_kg_m2": l.worst_inertia, "inertias_kg_m2": l.inertias.tolist(),
+                 "spectral_radius": l.spectral_radius.tolist()} for l in loops
+            ],
+            "stable": stable,
+            "cycle_grid": {k: grid[k] for k in ("cycle_time_s", "step_s", "steps_per_cycle", "whole",
+                                                "bytes_per_cycle", "message")},
+            "ok": ok,
+        })
+        _say(args, format_consistency_report(rig, rows))
+        _say(args)
+        _say(args, f"Stability of the sampled cascade (linearised, J_red from {loops[0].inertias[0]:.4g} to "
+                   f"{loops[0].inertias[-1]:.4g} kg m^2 along the reference cycle):")
+        for l in loops:
+            verdict = "stable" if l.stable else "UNSTABLE" + (f" ({l.reason})" if l.reason else "")
+            _say(args, f"  {l.loop:9s} loop: max spectral radius {l.worst:.4f} at J = {l.worst_inertia:.4g} kg m^2  "
+                       f"{verdict}")
+        _say(args, f"Time grid: cycle {grid['cycle_time_s']:.9g} s = {grid['steps_per_cycle']:.9g} steps of "
+                   f"{grid['step_s']:g} s ({guards.format_bytes(grid['bytes_per_cycle'])} per simulated cycle)")
+        if not stable:
+            bad = next(l for l in loops if not l.stable)
+            _say(args, f"rig '{rig.name}' REJECTED: the {bad.loop} loop is unstable ({bad.describe()})")
+        elif not grid["whole"]:
+            _say(args, f"rig '{rig.name}' REJECTED: {grid['message']}")
+        elif not fits:
+            _say(args, f"rig '{rig.name}' REJECTED: one cycle needs {guards.format_bytes(grid['bytes_per_cycle'])}, "
+                       f"more than the {guards.format_bytes(guards.MAX_RUN_BYTES)} a run may use")
+        if out is not None:
+            from .. import plots
+            from ..drivetrain.stability import step_response
+
+            b = sim._build
+            j_lo, j_hi = loops[0].inertias[0], loops[0].inertias[-1]
+            spec = {"current": (0.02, 1.0), "velocity": (0.03, 1.0), "position": (0.2, 0.01)}
+            responses = {
+                loop: [(j, *step_response(b.motor, b.drive, loop, j, sim.substeps, dur, amp), amp) for j in (j_lo, j_hi)]
+                for loop, (dur, amp) in spec.items()
+            }
+            plots.step_response_figure(responses, out / "step_responses.png", rig_name=rig.name)
+            _say(args, f"wrote {out / 'step_responses.png'}")
+    if not ok and (args.quiet or args.json):
+        log.warning(f"rig '{rig.name}' REJECTED by the check" + ("" if args.json else " (run without --quiet for why)"))
+    return EXIT_OK if ok else EXIT_NOT_ACCEPTABLE

@@ -1,0 +1,124 @@
+"""``prototype validate`` (recorded traces against the simulation) and ``prototype identify`` (rig parameters from them)."""
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+from ..defaults import FIDELITIES, FIDELITY
+from .options import _add_output, _add_rig, _count, _positive_int
+from .output import _print_json, _result, _say, output_folder, write_json
+from .status import EXIT_NOT_ACCEPTABLE, EXIT_OK
+
+log = logging.getLogger(__name__)
+
+
+def add_validate_parser(sub):
+    """``prototype validate``: the rig, the trace mappings, the fidelity."""
+    p = sub.add_parser("validate", help="compare recorded traces with the simulation of the same run (errors, figures)")
+    _add_rig(p)
+    p.add_argument("--traces", required=True, nargs="+", metavar="MAP.toml", help="mapping file(s) of recorded traces")
+    p.add_argument("--fidelity", choices=FIDELITIES, default=FIDELITY)
+    p.add_argument("--no-figures", action="store_true", help="skip the overlay figures")
+    _add_output(p, "print validation.json on stdout instead of text")
+    p.add_argument("--out", required=True, metavar="DIR")
+    return p
+
+
+def add_identify_parser(sub):
+    """``prototype identify``: the parameters, their start values and bounds, the fit's options."""
+    p = sub.add_parser("identify", help="identify rig parameters from recorded traces; writes an identified rig file")
+    _add_rig(p)
+    p.add_argument("--traces", required=True, nargs="+", metavar="MAP.toml", help="mapping file(s) of recorded runs")
+    p.add_argument("--params", required=True, metavar="LIST",
+                   help="comma-separated parameters: short names (mu_s, v_s, mu_c, v_c, R_c, R_inv, K_igbt, P_li, "
+                        "J_rotor, K_t, R ...) or rig keys (joints.guide.coulomb ...)")
+    p.add_argument("--initial", default="", metavar="NAME=VALUE,...", help="start values instead of the rig's")
+    p.add_argument("--bounds", default="", metavar="NAME=LO:HI,...", help="bounds (default: the rig's allowed range)")
+    p.add_argument("--fidelity", choices=FIDELITIES, default="reduced")
+    p.add_argument("--no-fit-shift", action="store_true",
+                   help="keep each run's motion start from the start rig (no refinement on the identified rig)")
+    p.add_argument("--no-reweight", action="store_true",
+                   help="weight by the noise level only (no weights from the residuals and their correlation)")
+    p.add_argument("--max-evaluations", type=_positive_int, default=60, metavar="N",
+                   help="iteration budget of each least-squares pass (default 60)")
+    p.add_argument("--bootstrap", type=_count, default=2000, metavar="N",
+                   help="block-bootstrap replicates for the standard errors (default 2000; 0: none)")
+    p.add_argument("--sensitivity", choices=("standard", "all", "off"), default="standard",
+                   help="effects of the fixed parameters on the result: motor, drive, friction, transmission "
+                        "(standard), also the bodies' masses and inertias (all: about 2 s each and run), or none")
+    p.add_argument("--no-figures", action="store_true", help="skip the overlay figures")
+    _add_output(p, "print the identification (identification JSON) on stdout instead of text")
+    p.add_argument("--out", required=True, metavar="DIR")
+    return p
+
+
+def _unique_labels(traces):
+    labels, seen = [], {}
+    for t in traces:
+        base = t.label
+        seen[base] = seen.get(base, 0) + 1
+        labels.append(base if seen[base] == 1 else f"{base}_{seen[base]}")
+    return labels
+
+
+def _cmd_validate(args):
+    from ..rig import load_rig
+    from ..traces import compare, load_traces
+
+    rig = load_rig(args.rig)
+    traces = [load_traces(m) for m in args.traces]
+    with output_folder(args.out) as out:
+        comparisons = []
+        for t in traces:
+            log.info(f"simulating {t.label} ({t.source}) on rig '{rig.name}' ({args.fidelity}) ...")
+            comparisons.append(compare(rig, t, fidelity=args.fidelity))
+    labels = _unique_labels(traces)
+    for c, label in zip(comparisons, labels):
+        c.write_csv(out / f"aligned_{label}.csv")
+        if not args.no_figures:
+            from .. import plots
+
+            plots.trace_overlay_figure(
+                c.figure_panels(), out / f"overlay_{label}.png",
+                title=f"{label} ({c.trace.source}) against rig '{rig.name}', {args.fidelity}")
+    doc = {"rig": rig.name, "rig_file": str(rig.path) if rig.path else None, "fidelity": args.fidelity,
+           "runs": [dict(c.to_dict(), label=label) for c, label in zip(comparisons, labels)]}
+    write_json(out / "validation.json", doc)
+    _result(args, doc)
+    for c in comparisons:
+        _say(args, c.format())
+    _say(args, f"wrote {out / 'validation.json'}, aligned_*.csv" + ("" if args.no_figures else " and overlay_*.png"))
+    return EXIT_OK
+
+
+def _cmd_identify(args):
+    from .. import identify as idf
+    from ..rig import load_rig
+    from ..traces import load_traces
+
+    rig = load_rig(args.rig)
+    keys = idf.parse_parameter_list(args.params)
+    initial = idf.parse_assignments(args.initial, "--initial")
+    bounds = idf.parse_assignments(args.bounds, "--bounds", ranged=True)
+    traces = [load_traces(m) for m in args.traces]
+    from ..progress import LINE
+
+    say = None if args.quiet else (lambda text: log.info(text, extra=LINE))
+    sens = {"standard": True, "all": "all", "off": False}[args.sensitivity]
+    request = idf.IdentifyRequest(rig, traces, keys, fidelity=args.fidelity, initial=initial, bounds=bounds,
+                                  fit_shift=not args.no_fit_shift, reweight=not args.no_reweight,
+                                  max_nfev=args.max_evaluations, bootstrap=args.bootstrap, sensitivity=sens)
+    with output_folder(args.out):
+        ident = idf.run_identification(request, progress=say)
+    written = idf.save(ident, args.out, figures=not args.no_figures)
+    if args.json:
+        _print_json(json.loads(Path(written["json"]).read_text()))
+    _say(args, ident.format_report())
+    _say(args, f"wrote {written['rig']}, {written['json']}, {written['report']}, {written['markdown']}"
+         + ("" if args.no_figures else " and overlay_*.png, residuals_*.png"))
+    _say(args, f"use it: prototype simulate --rig {written['rig']} --out DIR")
+    if not ident.success:
+        log.warning("the identification did not converge (see the report)")
+        return EXIT_NOT_ACCEPTABLE
+    return EXIT_OK
