@@ -27,7 +27,7 @@ _NON_MODEL_SOURCES = ("cli/", "plots.py", "batch/", "store.py", "rigfile.py", "t
                       "sizing_cli.py", "reoptimize.py", "machine_cli.py",  # sizing_cli, machine_cli: old import paths of cli/
                       "machine_opt.py",
                       # the design search only makes cases (their rigs are hashed in full): not the model
-                      "design.py", "studies/balancing.py", "studies/fourbar_design.py",
+                      "design/", "studies/balancing.py", "studies/fourbar_design.py",
                       "studies/_designstudy.py", "studies/machine_bus.py")
 
 
