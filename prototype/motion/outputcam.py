@@ -516,6 +516,57 @@ def _slope_scale(m: OutputMap, theta):
     return out
 
 
+def _first_angle(m: OutputMap, segments, offset, hint):
+    """The input angle [rad] of the first position of ``segments``: the solution nearest ``hint`` [rad].
+
+    Searched with the first motion to increasing input angle (preferred) and to decreasing; the error of the
+    first search is raised when neither finds the position.
+    """
+    first = segments[0].start + offset
+    moving = [sg for sg in segments if sg.end != sg.start]
+    sgn = 1.0 if not moving or moving[0].end > moving[0].start else -1.0
+    found, first_error = [], None
+    for direction in (1.0, -1.0):
+        try:
+            found.append(_find_start(m.copy(), hint, direction * sgn, first, POSITION_TOLERANCE))
+        except OutputTaskError as exc:
+            first_error = first_error or exc
+    if not found:
+        raise first_error
+    return min(found, key=lambda t: abs(t - hint))
+
+
+def _inverse_spline(law, duration, t_grid, thetas, inverse, w, max_error, max_breakpoints):
+    """Cubic breakpoint spline of a segment's inverse map, exact inverse at its breakpoints.
+
+    ``thetas`` [rad] are the input angles at the times ``t_grid`` [s] of the segment's output ``law``;
+    ``inverse(s, a, b)`` solves the input angle of output ``s`` in the bracket ``[a, b]``; ``w`` is the
+    segment's walker. The subintervals double from 16 until the largest output error [m or rad] meets
+    ``max_error`` or ``max_breakpoints`` is reached. Returns ``(spline, subintervals, error)``.
+    """
+    from .laws import BreakpointSpline
+
+    n_grid = len(t_grid) - 1
+
+    def breakpoint_angle(x, s):
+        k = min(max(int(np.searchsorted(t_grid, x)), 1), n_grid)
+        return inverse(s, thetas[k - 1], thetas[k])
+
+    n = 16
+    while True:
+        xi = np.arange(2, n - 1) * (duration / n)
+        s_xi = law.evaluate(xi)[0]
+        q_red = np.array([breakpoint_angle(x, sv) for x, sv in zip(xi, s_xi)])
+        spline = BreakpointSpline(float(thetas[0]), float(thetas[-1]), duration, n, "cubic", q_red)
+        t_chk = np.linspace(0.0, duration, 8 * n + 1)
+        th_chk = spline.evaluate(t_chk)[0]
+        s_chk = law.evaluate(t_chk)[0]
+        err = max(abs(w.at(float(a))[0] - float(b)) for a, b in zip(th_chk, s_chk))
+        if err <= max_error or n >= max_breakpoints:
+            return spline, n, err
+        n = min(2 * n, max_breakpoints)
+
+
 def output_cam(rig, segments: Sequence[OutputSegment], master_speed_rpm: float | None = None, *, periodic=True,
                absolute=False, theta_hint: float | None = None, max_error: float | None = None,
                max_breakpoints: int = 1024) -> OutputCam:
@@ -551,7 +602,7 @@ def output_cam(rig, segments: Sequence[OutputSegment], master_speed_rpm: float |
         Bad segments (timing, continuity, law names).
     """
     from .cam import Cam, CamSegment, master_interval_duration
-    from .laws import BreakpointSpline, standard_law, standard_law_name
+    from .laws import standard_law, standard_law_name
 
     if rig.output is None:
         raise RigError(f"rig '{rig.name}': no [output] section: an output-coordinate cam needs one")
@@ -568,19 +619,7 @@ def output_cam(rig, segments: Sequence[OutputSegment], master_speed_rpm: float |
     theta_ref = lk.output.theta_ref
     offset = 0.0 if absolute else m.copy().at(theta_ref)[0]
     hint = theta_ref if theta_hint is None else float(theta_hint)
-    # the first position: the solution nearest the hint
-    first = segments[0].start + offset
-    moving = [sg for sg in segments if sg.end != sg.start]
-    sgn = 1.0 if not moving or moving[0].end > moving[0].start else -1.0
-    found, first_error = [], None
-    for direction in (1.0, -1.0):  # the first motion to increasing input angle (preferred) or to decreasing
-        try:
-            found.append(_find_start(m.copy(), hint, direction * sgn, first, POSITION_TOLERANCE))
-        except OutputTaskError as exc:
-            first_error = first_error or exc
-    if not found:
-        raise first_error
-    th_start = min(found, key=lambda t: abs(t - hint))
+    th_start = _first_angle(m, segments, offset, hint)
     m.move(th_start)
     for i, (a, b) in enumerate(zip(segments[:-1], segments[1:])):
         if abs(b.start - a.end) > 1e-12 or abs(b.master_start_deg - a.master_end_deg) > 1e-9:
@@ -647,25 +686,7 @@ def output_cam(rig, segments: Sequence[OutputSegment], master_speed_rpm: float |
                 "acceleration there; keep the output law away from the limit positions (or state the task in "
                 "[cycle] with coordinates = 'output', whose input law is smooth)", float(s_grid[j]), float(thetas[j]))
 
-        def breakpoint_angle(x, s):
-            k = min(max(int(np.searchsorted(t_grid, x)), 1), n_grid)
-            return inverse(s, thetas[k - 1], thetas[k])
-
-        # cubic breakpoint spline of the inverse map (exact inverse at its breakpoints), refined until the
-        # output error meets max_error
-        n = 16
-        while True:
-            xi = np.arange(2, n - 1) * (duration / n)
-            s_xi = law.evaluate(xi)[0]
-            q_red = np.array([breakpoint_angle(x, sv) for x, sv in zip(xi, s_xi)])
-            spline = BreakpointSpline(float(thetas[0]), float(thetas[-1]), duration, n, "cubic", q_red)
-            t_chk = np.linspace(0.0, duration, 8 * n + 1)
-            th_chk = spline.evaluate(t_chk)[0]
-            s_chk = law.evaluate(t_chk)[0]
-            err = max(abs(w.at(float(a))[0] - float(b)) for a, b in zip(th_chk, s_chk))
-            if err <= max_error or n >= max_breakpoints:
-                break
-            n = min(2 * n, max_breakpoints)
+        spline, n, err = _inverse_spline(law, duration, t_grid, thetas, inverse, w, max_error, max_breakpoints)
         worst = max(worst, err)
         cam_segments.append(CamSegment(seg.master_start_deg, seg.master_end_deg, spline, free=False))
         n_used.append(n)
