@@ -111,6 +111,40 @@ def spring_note(rig, k, l0):
             f"{min(f):+.0f} to {max(f):+.0f} N (+: up)")
 
 
+def _write_table(out, header, rows):
+    """``balancing.csv`` written; returns the Markdown table's lines."""
+    fmt = ["{}", "{:.3f}", "{:.3f}", "{:+.1f}", "{:+.1f}", "{:.0f}", "{:.0f}", "{}"]
+    table = ["| " + " | ".join(header) + " |", "|" + "|".join("---" if i in (0, 7) else "---:"
+                                                               for i in range(len(header))) + "|"]
+    for r in rows:
+        table.append("| " + " | ".join("-" if v is None else f.format(v) for f, v in zip(fmt, r)) + " |")
+    with open(out / "balancing.csv", "w") as fh:
+        fh.write(",".join(h.replace(",", ";") for h in header) + "\n")
+        for r in rows:
+            fh.write(",".join("" if v is None else (f'"{v}"' if isinstance(v, str) else repr(v)) for v in r) + "\n")
+    return table
+
+
+def _figure(out, res, masses, stiffnesses, e_opt, e_nog):
+    """``balancing.png``: grid energy [J] over the counterweight's mass and the spring's stiffness."""
+    cw = [(0.0, res["paper (no balancing)"])] + [(m, res[f"counterweight {m:g} kg at {COUNTERWEIGHT_RADIUS * 1e3:.0f} mm"])
+                                                 for m in masses]
+    sp = [(0.0, res["paper (no balancing)"])] + [(k, res[f"gravity spring {k:g} N/m"]) for k in stiffnesses]
+    refs = [(f"motion-only optimum {e_opt:.2f} J", e_opt)] if e_opt else []
+    if e_nog:
+        refs.append((f"no gravity, optimal {e_nog:.2f} J", e_nog))
+    panels = []
+    for xs, xlabel, title in ((cw, "counterweight mass at 60 mm [kg]", "counterweight on the crank"),
+                              (sp, "spring stiffness [N/m] (free length: weight carried at mid-stroke)",
+                               "spring on the slider")):
+        series = [("Poly5", [x for x, _ in xs], [ds.energy(e, "task") for _, e in xs]),
+                  ("own optimal motion", [x for x, e in xs if ds.energy(e, "optimal") is not None],
+                   [ds.energy(e, "optimal") for _, e in xs if ds.energy(e, "optimal") is not None])]
+        panels.append({"xlabel": xlabel, "ylabel": "grid energy [J]", "series": series, "references": refs,
+                       "title": title})
+    plots.sweep_figure(panels, out / "balancing.png", title="paper rig: balancing elements, same task")
+
+
 def main(out_dir, quick=False, workers=None, scheduler=None):
     t_start = time.perf_counter()
     out = Path(out_dir)
@@ -180,15 +214,7 @@ def main(out_dir, quick=False, workers=None, scheduler=None):
                     f"{-vals['counterweights.balance.point.y'] * 1e3:.0f} mm")
         short = ", ".join(f"{k.split('.')[-1]} {x:.4g}" for k, x in vals.items())
         add(f"optimised {name} ({short})", entry, note)
-    fmt = ["{}", "{:.3f}", "{:.3f}", "{:+.1f}", "{:+.1f}", "{:.0f}", "{:.0f}", "{}"]
-    table = ["| " + " | ".join(header) + " |", "|" + "|".join("---" if i in (0, 7) else "---:"
-                                                               for i in range(len(header))) + "|"]
-    for r in rows:
-        table.append("| " + " | ".join("-" if v is None else f.format(v) for f, v in zip(fmt, r)) + " |")
-    with open(out / "balancing.csv", "w") as fh:
-        fh.write(",".join(h.replace(",", ";") for h in header) + "\n")
-        for r in rows:
-            fh.write(",".join("" if v is None else (f'"{v}"' if isinstance(v, str) else repr(v)) for v in r) + "\n")
+    table = _write_table(out, header, rows)
     # ---- the physics: how much of the optimum is gravity, which losses the spring removes
     nog = res["no gravity (ideal static balance)"]
     e_nog = ds.energy(nog, "optimal")
@@ -248,23 +274,7 @@ def main(out_dir, quick=False, workers=None, scheduler=None):
               "![balancing](balancing.png)", "", "Design runs: [counterweight](counterweight/design.md), "
               "[spring](spring/design.md).", ""]
     (out / "balancing.md").write_text("\n".join(lines))
-    # ---- the figure
-    cw = [(0.0, res["paper (no balancing)"])] + [(m, res[f"counterweight {m:g} kg at {COUNTERWEIGHT_RADIUS * 1e3:.0f} mm"])
-                                                 for m in masses]
-    sp = [(0.0, res["paper (no balancing)"])] + [(k, res[f"gravity spring {k:g} N/m"]) for k in stiffnesses]
-    refs = [(f"motion-only optimum {e_opt:.2f} J", e_opt)] if e_opt else []
-    if e_nog:
-        refs.append((f"no gravity, optimal {e_nog:.2f} J", e_nog))
-    panels = []
-    for xs, xlabel, title in ((cw, "counterweight mass at 60 mm [kg]", "counterweight on the crank"),
-                              (sp, "spring stiffness [N/m] (free length: weight carried at mid-stroke)",
-                               "spring on the slider")):
-        series = [("Poly5", [x for x, _ in xs], [ds.energy(e, "task") for _, e in xs]),
-                  ("own optimal motion", [x for x, e in xs if ds.energy(e, "optimal") is not None],
-                   [ds.energy(e, "optimal") for _, e in xs if ds.energy(e, "optimal") is not None])]
-        panels.append({"xlabel": xlabel, "ylabel": "grid energy [J]", "series": series, "references": refs,
-                       "title": title})
-    plots.sweep_figure(panels, out / "balancing.png", title="paper rig: balancing elements, same task")
+    _figure(out, res, masses, stiffnesses, e_opt, e_nog)
     (out / "balancing.json").write_text(json.dumps({"rows": rows, "wall_time_s": walls,
                                                     "limits": limits}, indent=1, default=str))
     return {"rows": rows, "results": res, "runs": runs, "wall_time_s": walls}
