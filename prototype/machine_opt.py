@@ -164,7 +164,7 @@ class MachineProblem(_Evaluator):
     """The optimisation problem of a machine (see the module docstring); evaluations are cached."""
 
     def __init__(self, machine, *, cost="energy", phases=True, laws=False, spline="cubic", breakpoints=10,
-                 cycles=2, fidelity="reduced", step=125e-6):
+                 cycles=2, fidelity="reduced", step=STEP_S):
         from . import costs
 
         if cost not in ("energy", "peak_power"):

@@ -7,6 +7,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..defaults import FIDELITIES
 from ..designrig import DesignError, current_value, expand, reassemble
 from ..errors import RigError
 
@@ -138,7 +139,7 @@ class DesignProblem:
             raise DesignError(f"--cost {self.cost!r}: allowed: {', '.join(COSTS)}")
         if self.motion not in MOTIONS:
             raise DesignError(f"--motion {self.motion!r}: allowed: {', '.join(MOTIONS)}")
-        if self.fidelity not in ("reduced", "multibody"):
+        if self.fidelity not in FIDELITIES:
             raise DesignError(f"--fidelity {self.fidelity!r}: allowed: reduced, multibody")
         self.variables = tuple(self.variables)
         if not self.variables:

@@ -193,3 +193,40 @@ def test_quiet_prints_nothing_and_json_prints_one_document(tmp_path, capsys):
     doc = json.loads(captured.out)
     assert doc["grid_energy_J"] == json.loads((tmp_path / "j" / "summary.json").read_text())["grid_energy_J"]
     assert "simulating" in captured.err  # progress still on stderr (not --quiet)
+
+
+def test_step_substeps_and_fidelities_come_from_prototype_defaults():
+    """The CLI repeats no default of prototype.defaults: every --step, --substeps and --fidelity choice list is
+    the one defined there, and the help text shows the value the option takes."""
+    import argparse
+
+    from prototype import defaults
+    from prototype.cli import build_parser
+
+    def parsers(p, path=()):
+        yield path, p
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for name, sp in a.choices.items():
+                    yield from parsers(sp, path + (name,))
+
+    def shown_default(action):  # the number of "(default N)" in the help text
+        import re
+
+        return float(re.search(r"\(default ([^)]+)\)", action.help).group(1))
+
+    seen = {"--step": 0, "--substeps": 0, "--fidelity": 0}
+    for path, p in parsers(build_parser()):
+        for a in p._actions:
+            if "--step" in a.option_strings:
+                seen["--step"] += 1
+                assert a.default == defaults.STEP_S and shown_default(a) == defaults.STEP_S, path
+            if "--substeps" in a.option_strings:
+                seen["--substeps"] += 1
+                assert a.default == defaults.SUBSTEPS and shown_default(a) == defaults.SUBSTEPS, path
+            if "--fidelity" in a.option_strings and a.choices is not None:
+                seen["--fidelity"] += 1
+                assert tuple(a.choices) == defaults.FIDELITIES, path
+    # simulate and machine simulate take a step and sub-steps; simulate, optimize, validate, identify, size and
+    # machine simulate a fidelity from the list
+    assert seen == {"--step": 2, "--substeps": 2, "--fidelity": 6}
