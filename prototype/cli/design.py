@@ -1,6 +1,6 @@
 """``prototype design``: mechanism design optimisation from the command line (see :mod:`prototype.design`).
 
-Wired into :mod:`prototype.cli` by ``add_design_parser(sub)`` and ``_COMMANDS["design"] = cmd_design``.
+Listed in :data:`prototype.cli.main.COMMANDS` (``add_design_parser``, ``cmd_design``).
 """
 from __future__ import annotations
 

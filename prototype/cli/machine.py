@@ -1,6 +1,6 @@
 """``prototype machine simulate|optimize``: machines of several axes on one DC bus (issue 14).
 
-Registered in :mod:`prototype.cli` (``add_machine_parser(sub)``, ``_COMMANDS["machine"]``).
+Listed in :data:`prototype.cli.main.COMMANDS` (``add_machine_parser``, ``_cmd_machine``).
 """
 from __future__ import annotations
 

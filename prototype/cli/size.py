@@ -1,6 +1,6 @@
 """``prototype size``: motor and drive sizing of a rig's settled cycle (issue 11).
 
-Registered in :mod:`prototype.cli` (``add_size_parser(sub)``, ``_COMMANDS["size"]``); also runs on its own::
+Listed in :data:`prototype.cli.main.COMMANDS` (``add_size_parser``, ``_cmd_size``); also runs on its own::
 
     python -m prototype.cli.size --rig paper --out out/size
     python -m prototype.cli.size --rig paper --catalog bundled --out out/size
