@@ -2,9 +2,9 @@
 
 Listed in :data:`prototype.cli.main.COMMANDS` (``add_size_parser``, ``_cmd_size``); also runs on its own::
 
-    python -m prototype.cli.size --rig paper --out out/size
-    python -m prototype.cli.size --rig paper --catalog bundled --out out/size
-    python -m prototype.cli.size --rig paper --catalog bundled --reoptimize --workers 2 --out out/size
+    python -m prototype.sizing_cli --rig paper --out out/size
+    python -m prototype.sizing_cli --rig paper --catalog bundled --out out/size
+    python -m prototype.sizing_cli --rig paper --catalog bundled --reoptimize --workers 2 --out out/size
 
 It uses ``Simulation(rig, cam, fidelity=...)`` and ``Rig.with_overrides``; every re-run (hot motor,
 catalogue candidates, their optimal laws) goes through one ``simulate(overrides) -> Result`` callable.
