@@ -33,7 +33,8 @@ from .errors import PrototypeError, RigError, SimulationError
 from .mechanism import tables as tb
 from .motion.cam import Cam
 from .result import Result, _trailing_mean
-from .rig import Rig, _f, _parse_section, load_rig
+from .rig import Rig, load_rig
+from .schema import _f, check_keys, parse_section
 from .simulation import (DIVERGENCE_TRACKING_ERROR, M_P_F, M_P_PROC, N_MECH, Simulation, _coupling_step,
                          cam_from_rig)
 from .tomlfile import load_toml
@@ -85,9 +86,8 @@ class AxisSpec:
                   default="poly5")
     phase_deg: float = _f("phase offset: the cam runs at master angle (master - phase)", "deg", default=0.0)
     phase_window_deg: tuple | None = _f("admissible phases [lo, hi] (unset: the phase is fixed)", "deg",
-                                        default=None)
-    overrides: dict = field(default_factory=dict, metadata={"doc": "rig overrides {\"dotted.key\" = value}",
-                                                            "unit": "", "min": None, "max": None, "choices": None})
+                                        default=None, kind="range")
+    overrides: dict = _f("rig overrides {\"dotted.key\" = value}", default_factory=dict, kind="mapping")
 
 
 @dataclass
@@ -206,12 +206,12 @@ class Machine:
 
 def _check_phase(name, phase, window, src, fixed_ok=False):
     if not math.isfinite(phase):
-        raise MachineError(f"{src} [axes.{name}]: phase_deg = {phase!r}: must be a finite number [deg]")
+        raise MachineError(f"{src} [axes.{name}]: key 'phase_deg' = {phase!r}: must be a finite number [deg]")
     if window is None:
         return
     lo, hi = window
     if not lo - 1e-9 <= phase <= hi + 1e-9:
-        raise MachineError(f"{src} [axes.{name}]: phase_deg = {phase:g} lies outside its phase_window_deg "
+        raise MachineError(f"{src} [axes.{name}]: key 'phase_deg' = {phase:g} lies outside its phase_window_deg "
                            f"[{lo:g}, {hi:g}]: the window must contain the phase")
 
 
@@ -245,20 +245,8 @@ def _parse_axis(name, table, src, path):
     where = f"{src} [axes.{name}]"
     if not isinstance(table, dict):
         raise MachineError(f"{where}: must be a table of keys")
-    table = dict(table)
-    window = table.pop("phase_window_deg", None)
-    overrides = table.pop("overrides", {})
-    spec = _parse_section(AxisSpec, table, where)
-    if window is not None:
-        if (not isinstance(window, list) or len(window) != 2 or
-                not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                        for v in window)):
-            raise MachineError(f"{where}: key 'phase_window_deg' = {window!r}: must be [lo, hi] in master degrees")
-        window = (float(window[0]), float(window[1]))
-        if not window[0] <= window[1]:
-            raise MachineError(f"{where}: key 'phase_window_deg' = {list(window)}: lo must not exceed hi")
-    if not isinstance(overrides, dict):
-        raise MachineError(f"{where}: key 'overrides' = {overrides!r}: must be a table {{\"dotted.key\" = value}}")
+    spec = parse_section(AxisSpec, table, where, MachineError)
+    window, overrides = spec.phase_window_deg, spec.overrides
     try:
         rig = load_rig(_relative(path, spec.rig))
         if overrides:
@@ -289,13 +277,11 @@ def machine_from_dict(data: dict, path: Path | None = None) -> Machine:
     if not isinstance(data, dict):
         raise MachineError(f"{src}: a machine file must be a table of sections")
     allowed = {"name", "description", "notes", "machine", "bus", "axes"}
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise MachineError(f"{src}: unknown section or key '{unknown[0]}'; allowed: {', '.join(sorted(allowed))}")
+    check_keys(data, sorted(allowed), src, MachineError, what="section or key")
     if "machine" not in data:
         raise MachineError(f"{src}: missing required section [machine] (master_speed_rpm)")
-    spec = _parse_section(MachineSpec, data["machine"], f"{src} [machine]")
-    bus_spec = _parse_section(BusSpec, data.get("bus", {}), f"{src} [bus]")
+    spec = parse_section(MachineSpec, data["machine"], f"{src} [machine]", MachineError)
+    bus_spec = parse_section(BusSpec, data.get("bus", {}), f"{src} [bus]", MachineError)
     axes_t = data.get("axes")
     if not isinstance(axes_t, dict) or not axes_t:
         raise MachineError(f"{src}: no [axes.NAME] section: a machine needs at least one axis")

@@ -1,21 +1,14 @@
 """The rig file's schema: every section a frozen dataclass whose fields carry their documentation, unit and
-allowed range or choices (:func:`_f`); the scalar and the named sections; :func:`field_meta`, the field of a
-dotted key.
+allowed range or choices (:func:`prototype.schema._f`, the one schema mechanism of every input file); the
+scalar and the named sections; :func:`field_meta`, the field of a dotted key.
 """
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any
 
-
-def _f(doc, unit="", *, min=None, min_inclusive=False, max=None, default=dataclasses.MISSING, choices=None):
-    """A dataclass field with its documentation, unit and allowed range (or choices)."""
-    meta = {"doc": doc, "unit": unit, "min": min, "min_inclusive": min_inclusive, "max": max, "choices": choices}
-    if default is dataclasses.MISSING:
-        return field(metadata=meta)
-    return field(default=default, metadata=meta)
-
+from ..schema import _f
 
 # --------------------------------------------------------------------------- sections
 
@@ -45,20 +38,22 @@ class BodySpec:
     units: str = _f("length unit of the mesh coordinates: 'm' or 'mm'", default="m")
     mass: float | None = _f("mass", "kg", min=0.0, min_inclusive=True, default=None)
     density: float | None = _f("density (alternative to mass)", "kg/m^3", min=0.0, default=None)
-    center_of_mass: tuple | None = _f("centre of gravity override, in the body frame", "m", default=None)
+    center_of_mass: tuple | None = _f("centre of gravity override, in the body frame", "m", default=None,
+                                         kind="vector")
     inertia_at_com: float | None = _f("moment of inertia about the plane normal through the CoG (override)",
                                       "kg m^2", min=0.0, min_inclusive=True, default=None)
     inertia_about_origin: float | None = _f(
         "moment of inertia about the plane normal through the frame origin (override)", "kg m^2", min=0.0,
         min_inclusive=True, default=None)
-    pose: tuple | None = _f("assembly pose of the body frame: [x (m), y (m), phi (deg)]", default=None)
-    points: dict | None = _f("named points in the body frame: {name = [x, y]}", "m", default=None)
+    pose: tuple | None = _f("assembly pose of the body frame: [x (m), y (m), phi (deg)]", default=None, kind="pose")
+    points: dict | None = _f("named points in the body frame: {name = [x, y]}", "m", default=None, kind="points")
     attached_to: str | None = _f("body this one is rigidly fixed to (its mass joins that body's)", default=None)
     part: str | None = _f("[cad] assembly: the part this body is (by name)", default=None)
-    parts: tuple | None = _f("[cad] assembly: several parts that move together (by name)", default=None)
+    parts: tuple | None = _f("[cad] assembly: several parts that move together (by name)", default=None,
+                              kind="names")
     points_assembly: dict | None = _f(
         "named points in assembly coordinates (where a pin axis pierces the motion plane): {name = [x, y(, z)]}",
-        "m", default=None)
+        "m", default=None, kind="points")
 
 
 @dataclass(frozen=True)
@@ -85,10 +80,12 @@ class JointSpec:
 
     type: str = _f("joint type", choices=("revolute", "prismatic"))
     body_a: str = _f("first body, or 'ground'")
-    point_a: Any = _f("point of body_a: a point name or [x, y] in body_a's frame (ground: assembly coordinates)", "m")
+    point_a: Any = _f("point of body_a: a point name or [x, y] in body_a's frame (ground: assembly coordinates)", "m",
+                      kind="point")
     body_b: str = _f("second body, or 'ground'")
-    point_b: Any = _f("point of body_b: a point name or [x, y] in body_b's frame", "m")
-    axis: tuple | None = _f("prismatic: direction of the guide line in body_a's frame", default=None)
+    point_b: Any = _f("point of body_b: a point name or [x, y] in body_b's frame", "m", kind="point")
+    axis: tuple | None = _f("prismatic: direction of the guide line in body_a's frame", default=None,
+                            kind="direction")
     coulomb: float = _f("Coulomb friction on the relative coordinate (torque for revolute, force for prismatic)",
                         "N m or N", min=0.0, min_inclusive=True, default=0.0)
     viscous: float = _f("viscous friction coefficient on the relative coordinate", "N m s or N s/m", min=0.0,
@@ -103,9 +100,9 @@ class SpringSpec:
     """``[springs.NAME]``: a linear spring between two points, ``V = 1/2 k (l - l0)^2``."""
 
     body_a: str = _f("first body, or 'ground'")
-    point_a: Any = _f("point of body_a (name or [x, y])", "m")
+    point_a: Any = _f("point of body_a (name or [x, y])", "m", kind="point")
     body_b: str = _f("second body, or 'ground'")
-    point_b: Any = _f("point of body_b (name or [x, y])", "m")
+    point_b: Any = _f("point of body_b (name or [x, y])", "m", kind="point")
     stiffness: float = _f("stiffness k", "N/m", min=0.0, min_inclusive=True)
     free_length: float = _f("free length l0", "m", min=0.0, min_inclusive=True)
 
@@ -115,7 +112,7 @@ class CounterweightSpec:
     """``[counterweights.NAME]``: a point mass fixed on a body."""
 
     body: str = _f("body carrying the counterweight")
-    point: Any = _f("where: a point name or [x, y] in the body frame", "m")
+    point: Any = _f("where: a point name or [x, y] in the body frame", "m", kind="point")
     mass: float = _f("mass", "kg", min=0.0, min_inclusive=True)
 
 
@@ -130,11 +127,13 @@ class ForceSpec:
     """
 
     body: str = _f("body the force acts on")
-    point: Any = _f("point of application (name or [x, y] in the body frame)", "m")
-    direction: tuple = _f("direction d of the force in the assembly (normalised)")
-    force: tuple = _f("table of the force F along d (positive: along d)", "N")
-    position: tuple | None = _f("table abscissa: the point's position along d (strictly increasing)", "m", default=None)
-    master_deg: tuple | None = _f("table abscissa: the master angle (strictly increasing)", "deg", default=None)
+    point: Any = _f("point of application (name or [x, y] in the body frame)", "m", kind="point")
+    direction: tuple = _f("direction d of the force in the assembly (normalised)", kind="direction")
+    force: tuple = _f("table of the force F along d (positive: along d)", "N", kind="table")
+    position: tuple | None = _f("table abscissa: the point's position along d (strictly increasing)", "m", default=None,
+                                kind="table")
+    master_deg: tuple | None = _f("table abscissa: the master angle (strictly increasing)", "deg", default=None,
+                                  kind="table")
     acts: str = _f("when the force acts", choices=("both", "positive", "negative"), default="both")
     speed_zone: float = _f("speed of the point along d over which 'positive'/'negative' switch on", "m/s",
                            min=0.0, default=1e-3)
@@ -150,8 +149,9 @@ class OutputSpec:
     """
 
     body: str = _f("the output body (slider, rocker, tool carrier)")
-    point: Any = _f("point of the output body (name or [x, y] in its frame)", "m", default=None)
-    direction: tuple | None = _f("direction of the travel in the assembly (unset: the body's rotation)", default=None)
+    point: Any = _f("point of the output body (name or [x, y] in its frame)", "m", default=None, kind="point")
+    direction: tuple | None = _f("direction of the travel in the assembly (unset: the body's rotation)", default=None,
+                                 kind="direction")
     label: str = _f("what the output is, for tables and figures", default="")
 
 
@@ -178,7 +178,7 @@ class MotorSpec:
     iron_loss_resistance: float = _f("iron-loss (core) resistance R_c", "ohm", min=0.0)
     inductance_d: float = _f("d-axis inductance L_d", "H", min=0.0)
     inductance_q: float = _f("q-axis inductance L_q", "H", min=0.0)
-    pole_pairs: int = _f("pole pairs p", "-", min=0.0)
+    pole_pairs: int = _f("pole pairs p", "-", min=1, min_inclusive=True, max=1000)
     torque_constant: float = _f("torque constant K_t", "N m/A", min=0.0)
     rotor_inertia: float = _f("rotor moment of inertia J_motor (reflected to the input as i_g^2 J_motor)",
                               "kg m^2", min=0.0, min_inclusive=True, default=0.0)

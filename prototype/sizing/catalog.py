@@ -4,8 +4,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from ..errors import CatalogError, RigError
-from ..rig import _parse_section
+from ..errors import CatalogError
+from ..schema import check_keys, parse_section
 from ..tomlfile import load_toml
 from .ratings import _DRIVE_REQUIRED, _MOTOR_REQUIRED, _SUFFIXED, DriveRatings, MotorRatings
 
@@ -40,11 +40,15 @@ class Catalog:
     documents: dict  # source id -> description
 
 
+#: the keys of a catalogue entry besides its ratings
+_ENTRY_KEYS = ("manufacturer", "drive", "source", "derived", "unknown")
+
+
 def _entry(cls, required, raw, src, documents, suffixed=None):
     if not isinstance(raw, dict):
         raise CatalogError(f"{src}: must be a table of keys, got {raw!r}")
     raw = dict(raw)
-    meta = {k: raw.pop(k) for k in ("manufacturer", "drive", "source", "derived", "unknown") if k in raw}
+    meta = {k: raw.pop(k) for k in _ENTRY_KEYS if k in raw}
     for key, (name, factor) in (suffixed or {}).items():
         if key in raw:
             value = raw.pop(key)
@@ -60,11 +64,8 @@ def _entry(cls, required, raw, src, documents, suffixed=None):
         if bad:
             raise CatalogError(f"{src}: key '{what}': '{bad[0]}' is not a field; fields: "
                                f"{', '.join(f.name for f in fields(cls))}")
-    allowed = [f.name for f in fields(cls)]
-    stray = sorted(set(raw) - set(allowed))
-    if stray:  # a misspelt key is reported as such, before the field it was meant for is found missing
-        names = allowed + list(suffixed or {}) + ["manufacturer", "drive", "source", "derived", "unknown"]
-        raise CatalogError(f"{src}: key '{stray[0]}': unknown key; allowed keys: {', '.join(names)}")
+    # a misspelt key is reported as such, before the field it was meant for is found missing
+    check_keys(raw, [f.name for f in fields(cls)] + list(suffixed or {}) + list(_ENTRY_KEYS), src, CatalogError)
     source = meta.get("source")
     if not isinstance(source, str) or source not in documents:
         raise CatalogError(f"{src}: key 'source' = {source!r}: must name one of the [sources] "
@@ -77,14 +78,7 @@ def _entry(cls, required, raw, src, documents, suffixed=None):
     both = sorted(set(unknown) & set(raw))
     if both:
         raise CatalogError(f"{src}: key '{both[0]}': given and marked unknown")
-    try:
-        ratings = _parse_section(cls, raw, src)
-    except RigError as exc:
-        raise CatalogError(str(exc)) from None
-    for f in fields(cls):  # _parse_section checks lower bounds only
-        hi, value = f.metadata.get("max"), getattr(ratings, f.name)
-        if hi is not None and value is not None and value > hi:
-            raise CatalogError(f"{src}: key '{f.name}' = {value!r}: must be <= {hi:g} {f.metadata['unit']}".rstrip())
+    ratings = parse_section(cls, raw, src, CatalogError)
     sources = {}
     for f in fields(cls):
         if f.name in unknown:

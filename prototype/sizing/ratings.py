@@ -10,7 +10,7 @@ from typing import Mapping
 import numpy as np
 
 from ..drivetrain import thermal as th
-from ..rig import _f
+from ..schema import _f
 
 SQRT2 = math.sqrt(2.0)
 RPM = math.pi / 30.0  # rad/s per rpm
@@ -40,7 +40,7 @@ class MotorRatings:
     line_inductance: float | None = _f("winding inductance terminal to terminal", "H", min=0.0, default=None)
     constants_at_c: float = _f("temperature of the printed resistance and voltage constant", "degC",
                                min=-50.0, min_inclusive=True, max=200.0, default=20.0)
-    pole_pairs: int | None = _f("pole pairs p", "-", min=0.0, default=None)
+    pole_pairs: int | None = _f("pole pairs p", "-", min=1, min_inclusive=True, max=1000, default=None)
     rotor_inertia: float | None = _f("rotor moment of inertia J_motor", "kg m^2", min=0.0, default=None)
     thermal_time_constant: float | None = _f("thermal time constant t_th (63 % of the rated rise at I_0)", "s",
                                              min=0.0, default=None)
