@@ -54,13 +54,14 @@ error as actual - command needs ``scale = -1``.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..errors import LawError, RigError
+from ..schema import _f, check_keys, parse_section
 from ..signals import SERIES
 from ..tomlfile import load_toml
 from .reading import DELIMITERS, QUANTITIES, SI_UNITS, UNITS, TraceError, read_table, unit_factor
@@ -85,12 +86,77 @@ REFERENCE_SIGNALS = ("theta", "theta_ref", "tracking_error", "omega", "omega_ref
 #: signals whose shape depends on the losses and parameters being identified: never aligned on unless asked
 PARAMETER_DEPENDENT = ("p_el", "p_inv", "v_dc", "v_d", "v_q", "i_d")
 
-_TOP_KEYS = {"description", "source", "file", "time", "run", "signals"}
-_FILE_KEYS = {"path", "delimiter", "decimal", "header_row"}
-_TIME_KEYS = {"column", "unit", "scale", "offset", "max_shift", "align"}
-_RUN_KEYS = {"law", "cycles", "payload_mass", "overrides"}
-_SIGNAL_KEYS = {"column", "unit", "scale", "offset", "sigma", "filter"}
 _SOURCES = ("measured", "synthetic", "unspecified")
+
+
+# --------------------------------------------------------------------------- the schema of a mapping file
+
+
+@dataclass(frozen=True)
+class MappingSpec:
+    """The top of a mapping file: what the recording is."""
+
+    description: str = _f("free text: the run, the rig, the conditions", default="")
+    source: str = _f("where the data come from", default="unspecified", choices=_SOURCES)
+
+
+@dataclass(frozen=True)
+class FileSpec:
+    """``[file]``: the CSV file of the recording."""
+
+    path: str = _f("the CSV file, relative to the mapping file")
+    delimiter: str = _f("column delimiter ('auto': found from the header)", default="auto",
+                        choices=("auto", ";", ",", "tab"))
+    decimal: str = _f("decimal mark ('auto': found from the data; ',' needs another delimiter)", default="auto",
+                      choices=("auto", ".", ","))
+    header_row: int = _f("line number (1-based) of the column names; 0: find it", min=0, min_inclusive=True,
+                         default=0, note=" (0: find it)")
+
+
+@dataclass(frozen=True)
+class TimeSpec:
+    """``[time]``: the time column and where the motion starts in it."""
+
+    column: Any = _f("header name of the time column, or its 1-based number", kind="any")
+    unit: str = _f("unit of the time column: s, ms or us")
+    scale: float = _f("extra factor on the time", "-", min=0.0, default=1.0)
+    offset: float | None = _f("hint: file time at which the motion starts (unset: search the whole recording)", "s",
+                              default=None)
+    max_shift: float | None = _f("search the start only within offset +- max_shift (0: take offset)", "s", min=0.0,
+                                 min_inclusive=True, default=None)
+    align: Any = _f("signal or list of signals that find the motion start ('auto': the mapped signals the motion "
+                    "reference fixes)", default="auto", kind="any")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """``[run]``: the conditions of the recorded run."""
+
+    law: str = _f("'poly5' (the rig's reference cycle) or a law.json file (relative to the mapping file)",
+                  default="poly5")
+    cycles: int = _f("cycles recorded after the standstill", "-", min=1, min_inclusive=True, default=1)
+    payload_mass: float | None = _f("payload mass (unset: the rig's)", "kg", min=0.0, min_inclusive=True,
+                                    default=None)
+    overrides: dict = _f("other run conditions as rig override keys {\"section.key\" = value}",
+                         default_factory=dict, kind="mapping")
+
+
+@dataclass(frozen=True)
+class SignalSpec:
+    """``[signals.NAME]``: one recorded signal (NAME: a series of prototype.signals, :data:`SIGNALS`)."""
+
+    column: Any = _f("header name of the column, or its 1-based number", kind="any")
+    unit: str = _f("unit of the column (the units of each quantity: prototype.traces.reading.UNITS)")
+    scale: float = _f("factor: value [SI] = raw * unit * scale + offset (not 0)", "-", default=1.0)
+    offset: float = _f("offset of the value", "SI unit of the signal", default=0.0)
+    sigma: float | None = _f("noise standard deviation (unset: estimated from the data)", "SI unit of the signal",
+                             min=0.0, default=None)
+    filter: float = _f("centred moving-average window (0: none)", "s", min=0.0, min_inclusive=True, default=0.0)
+
+
+#: the tables of a mapping file: name -> section class (``signals``: a table of named tables)
+SECTIONS = {"file": FileSpec, "time": TimeSpec, "run": RunSpec}
+NAMED = {"signals": SignalSpec}
 
 
 @dataclass(frozen=True)
@@ -284,29 +350,11 @@ def _where(src, table, key):
     return f"{src} [{table}]: key '{key}'" if table else f"{src}: key '{key}'"
 
 
-def _number(table, key, src, tname, default=None, min_=None, min_inclusive=True):
-    if key not in table:
-        return default
-    v = table[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise TraceError(f"{_where(src, tname, key)} = {v!r}: must be a finite number")
-    v = float(v)
-    if min_ is not None and (v < min_ or (not min_inclusive and v <= min_)):
-        raise TraceError(f"{_where(src, tname, key)} = {v!r}: must be {'>=' if min_inclusive else '>'} {min_:g}")
-    return v
-
-
-def _table(data, key, src, allowed):
-    """The required table ``[key]`` of a mapping file, with no keys but ``allowed``."""
+def _section(data, key, src):
+    """The required table ``[key]`` of a mapping file, checked against its section class."""
     if key not in data:
         raise TraceError(f"{src}: missing required table [{key}]")
-    t = data[key]
-    if not isinstance(t, dict):
-        raise TraceError(f"{src}: key '{key}' must be a table [{key}], got {t!r}")
-    unknown = sorted(set(t) - set(allowed))
-    if unknown:
-        raise TraceError(f"{_where(src, key, unknown[0])}: unknown key; allowed: {', '.join(sorted(allowed))}")
-    return t
+    return parse_section(SECTIONS[key], data[key], f"{src} [{key}]", TraceError)
 
 
 def load_traces(mapping_path) -> TraceSet:
@@ -325,15 +373,10 @@ def load_traces(mapping_path) -> TraceSet:
     mpath = Path(mapping_path)
     src = str(mpath)
     data = load_toml(mpath, TraceError, "mapping file")
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise TraceError(f"{src}: key '{unknown[0]}': unknown key or table; allowed: {', '.join(sorted(_TOP_KEYS))}")
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise TraceError(f"{_where(src, '', 'description')} = {description!r}: must be a string")
-    source = data.get("source", "unspecified")
-    if source not in _SOURCES:
-        raise TraceError(f"{_where(src, '', 'source')} = {source!r}: allowed: {', '.join(_SOURCES)}")
+    check_keys(data, ["description", "source", *SECTIONS, *NAMED], src, TraceError, what="key or table")
+    top = parse_section(MappingSpec, {k: v for k, v in data.items() if k not in {*SECTIONS, *NAMED}}, src,
+                        TraceError)
+    description, source = top.description, top.source
     csv_path, table = _read_file(data, src, mpath.parent)
     tt, time, offset, max_shift, period = _read_time(data, src, table)
     signals = _read_signals(data, src, table, period)
@@ -351,39 +394,24 @@ def load_traces(mapping_path) -> TraceSet:
 
 def _read_file(data, src, base):
     """``[file]``: the CSV's path (relative to the mapping file's folder ``base``) and its :class:`Table`."""
-    ft = _table(data, "file", src, _FILE_KEYS)
-    if "path" not in ft or not isinstance(ft["path"], str) or not ft["path"].strip():
-        raise TraceError(f"{_where(src, 'file', 'path')}: missing or not a string; give the CSV file's path")
-    csv_path = Path(ft["path"])
+    ft = _section(data, "file", src)
+    if not ft.path.strip():
+        raise TraceError(f"{_where(src, 'file', 'path')} = {ft.path!r}: must be the CSV file's path")
+    csv_path = Path(ft.path)
     if not csv_path.is_absolute():
         csv_path = base / csv_path
-    delimiter = ft.get("delimiter", "auto")
-    if delimiter not in ("auto", *DELIMITERS):
-        raise TraceError(f"{_where(src, 'file', 'delimiter')} = {delimiter!r}: allowed: 'auto', ';', ',', 'tab'")
-    decimal = ft.get("decimal", "auto")
-    if decimal not in ("auto", ".", ","):
-        raise TraceError(f"{_where(src, 'file', 'decimal')} = {decimal!r}: allowed: 'auto', '.', ','")
-    if decimal == "," and DELIMITERS.get(delimiter) == ",":
+    if ft.decimal == "," and DELIMITERS.get(ft.delimiter) == ",":
         raise TraceError(f"{_where(src, 'file', 'decimal')} = ',': not possible with delimiter ','")
-    header_row = ft.get("header_row", 0)
-    if isinstance(header_row, bool) or not isinstance(header_row, int) or header_row < 0:
-        raise TraceError(f"{_where(src, 'file', 'header_row')} = {header_row!r}: must be an integer >= 0 (0: find it)")
-    return csv_path, read_table(csv_path, delimiter=delimiter, decimal=decimal, header_row=header_row)
+    return csv_path, read_table(csv_path, delimiter=ft.delimiter, decimal=ft.decimal, header_row=ft.header_row)
 
 
 def _read_time(data, src, table):
     """``[time]``: ``(its table, file time of every row [s], offset, max_shift, median sample period [s])``;
     the time must increase from row to row without gaps."""
-    tt = _table(data, "time", src, _TIME_KEYS)
-    if "column" not in tt:
-        raise TraceError(f"{_where(src, 'time', 'column')}: missing required key (the time column)")
-    tcol = table.column(tt["column"], _where(src, "time", "column"))
-    if "unit" not in tt:
-        raise TraceError(f"{_where(src, 'time', 'unit')}: missing required key; allowed: {', '.join(UNITS['time'])}")
-    tfac = unit_factor("time", tt["unit"], _where(src, "time", "unit"))
-    tscale = _number(tt, "scale", src, "time", 1.0, min_=0.0, min_inclusive=False)
-    offset = _number(tt, "offset", src, "time", None)
-    max_shift = _number(tt, "max_shift", src, "time", None, min_=0.0)
+    tt = _section(data, "time", src)
+    tcol = table.column(tt.column, _where(src, "time", "column"))
+    tfac = unit_factor("time", tt.unit, _where(src, "time", "unit"))
+    tscale, offset, max_shift = tt.scale, tt.offset, tt.max_shift
     if max_shift is not None and offset is None:
         raise TraceError(
             f"{_where(src, 'time', 'max_shift')} = {max_shift!r}: bounds the search around [time] offset, which is "
@@ -428,24 +456,17 @@ def _read_signals(data, src, table, period):
             raise TraceError(f"{src} [{tname}]: unknown signal {name!r}; allowed: {', '.join(SIGNALS)}")
         if not isinstance(spec, dict):
             raise TraceError(f"{src}: key 'signals.{name}' must be a table [{tname}]")
-        unknown = sorted(set(spec) - _SIGNAL_KEYS)
-        if unknown:
-            raise TraceError(f"{_where(src, tname, unknown[0])}: unknown key; allowed: {', '.join(sorted(_SIGNAL_KEYS))}")
-        if "column" not in spec:
-            raise TraceError(f"{_where(src, tname, 'column')}: missing required key")
-        col = table.column(spec["column"], _where(src, tname, "column"))
         quantity = SIGNALS[name][0]
-        if "unit" not in spec:
+        if "unit" not in spec:  # the units allowed depend on the signal's quantity
             raise TraceError(
                 f"{_where(src, tname, 'unit')}: missing required key; allowed for {quantity}: {', '.join(UNITS[quantity])}"
             )
-        fac = unit_factor(quantity, spec["unit"], _where(src, tname, "unit"))
-        scale = _number(spec, "scale", src, tname, 1.0)
+        sp = parse_section(SignalSpec, spec, f"{src} [{tname}]", TraceError)
+        col = table.column(sp.column, _where(src, tname, "column"))
+        fac = unit_factor(quantity, sp.unit, _where(src, tname, "unit"))
+        scale, soff, sigma, window = sp.scale, sp.offset, sp.sigma, sp.filter
         if scale == 0:
             raise TraceError(f"{_where(src, tname, 'scale')} = 0.0: must be non-zero")
-        soff = _number(spec, "offset", src, tname, 0.0)
-        sigma = _number(spec, "sigma", src, tname, None, min_=0.0, min_inclusive=False)
-        window = _number(spec, "filter", src, tname, 0.0, min_=0.0)
         raw = table.data[:, col]
         _check_finite(raw, table, col, src, tname)
         with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported by the check below
@@ -457,7 +478,7 @@ def _read_signals(data, src, table, period):
                 "use 0 for no filter"
             )
         signals[name] = Signal(
-            name=name, column=table.columns[col], unit=str(spec["unit"]), scale=scale, offset=soff,
+            name=name, column=table.columns[col], unit=str(sp.unit), scale=scale, offset=soff,
             values=si, sigma=sigma, filter_window=window,
         )
     return signals
@@ -465,7 +486,7 @@ def _read_signals(data, src, table, period):
 
 def _read_align(tt, src, signals):
     """``[time] align``: the signals that find the motion start (default: the mapped :data:`REFERENCE_SIGNALS`)."""
-    align = tt.get("align", "auto")
+    align = tt.align
     if align == "auto":
         align_t = tuple(n for n in signals if n in REFERENCE_SIGNALS)
         if not align_t:
@@ -488,9 +509,9 @@ def _read_align(tt, src, signals):
 
 def _read_run(data, src, base):
     """``[run]``: ``(law, law path or None, cycles, payload mass [kg] or None, other rig overrides)``."""
-    rt = _table(data, "run", src, _RUN_KEYS)
-    law = rt.get("law", "poly5")
-    if not isinstance(law, str) or not law.strip():
+    rt = _section(data, "run", src)
+    law = rt.law
+    if not law.strip():
         raise TraceError(f"{_where(src, 'run', 'law')} = {law!r}: must be 'poly5' or a law.json path")
     law_path = None
     if law != "poly5":
@@ -500,13 +521,7 @@ def _read_run(data, src, base):
         if not law_path.exists():
             raise TraceError(f"{_where(src, 'run', 'law')} = {law!r}: file {str(law_path)!r} does not exist; "
                              "allowed: 'poly5' or a law.json path (relative to the mapping file)")
-    cycles = rt.get("cycles", 1)
-    if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
-        raise TraceError(f"{_where(src, 'run', 'cycles')} = {cycles!r}: must be an integer >= 1")
-    payload = _number(rt, "payload_mass", src, "run", None, min_=0.0)
-    overrides = rt.get("overrides", {})
-    if not isinstance(overrides, dict):
-        raise TraceError(f"{_where(src, 'run', 'overrides')} = {overrides!r}: must be a table of rig override keys")
+    cycles, payload, overrides = rt.cycles, rt.payload_mass, rt.overrides
     if "payload.mass" in overrides and payload is not None:
         raise TraceError(f"{_where(src, 'run.overrides', 'payload.mass')}: given twice (also [run] payload_mass)")
     return law, law_path, cycles, payload, dict(overrides)
@@ -542,4 +557,5 @@ def _check_finite(values, table, col, src, what):
 
 
 __all__ = ["MAPPABLE", "SIGNALS", "GAP_FACTOR", "CEILINGS", "PLAUSIBLE_FACTOR", "REFERENCE_SIGNALS",
-           "PARAMETER_DEPENDENT", "Signal", "TraceSet", "load_traces"]
+           "PARAMETER_DEPENDENT", "Signal", "TraceSet", "load_traces", "MappingSpec", "FileSpec", "TimeSpec", "RunSpec",
+           "SignalSpec", "SECTIONS", "NAMED"]
