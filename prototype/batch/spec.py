@@ -13,10 +13,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from ..defaults import FIDELITIES, FIDELITY, STEP_S, SUBSTEPS
 from ..errors import PrototypeError, RigError
+from ..schema import _f, check_keys, check_section
 from ..tomlfile import load_toml
 
-FIDELITIES = ("multibody", "reduced")
 #: arguments of :func:`prototype.optimize.optimize` a request may give, with their defaults
 OPTIMIZE_DEFAULTS = {"cost": "energy", "spline": "cubic", "breakpoints": 10, "fidelity": "reduced", "starts": 1,
                      "limits": None, "verify": True, "seed": 0, "gradients": "exact"}
@@ -74,10 +75,10 @@ class Case:
     rig: Any = "paper"
     law: Any = "poly5"
     optimize: Mapping | None = None
-    fidelity: str = "multibody"
+    fidelity: str = FIDELITY
     cycles: int = 1
-    step: float = 125e-6
-    substeps: int = 2
+    step: float = STEP_S
+    substeps: int = SUBSTEPS
     check_stability: bool = True
     label: str | None = None
     machine: Any = None  #: a machine (bundled name, file or Machine) instead of ``rig``: a machine case
@@ -208,11 +209,48 @@ def _is_number(x) -> bool:
 # =========================================================================== batch files
 
 
-_BATCH_KEYS = ("name", "rig", "fidelity", "cycles", "law", "step", "substeps", "check_stability", "timeseries",
-               "overrides", "machine")
-_CASE_KEYS = ("label", "overrides", "rig", "law", "fidelity", "cycles", "step", "substeps", "check_stability",
-              "optimize", "machine")
+@dataclass(frozen=True)
+class BatchSpec:
+    """``[batch]``: the batch's name and the defaults of every case."""
+
+    name: str | None = _f("key of the batch in the store (unset: the file name)", default=None)
+    rig: str = _f("bundled rig name or rig file (relative to the batch file)", default=Case.rig)
+    fidelity: str = _f("fidelity of the simulations", default=FIDELITY, choices=FIDELITIES)
+    cycles: int = _f("cycles of a simulation", "-", min=1, min_inclusive=True, default=1)
+    law: str = _f("'poly5' (the rig's reference cycle, after the overrides) or a law.json file", default=Case.law)
+    step: float = _f("mechanical step", "s", min=0.0, default=STEP_S)
+    substeps: int = _f("electrical sub-steps per mechanical step", "-", min=1, min_inclusive=True, default=SUBSTEPS)
+    check_stability: bool = _f("refuse a rig whose sampled cascade is unstable (the case fails)", default=True)
+    timeseries: bool = _f("also store every case's time series", default=False)
+    overrides: dict = _f("rig overrides applied to every case {\"section.key\" = value}", default_factory=dict,
+                         kind="mapping")
+    machine: str | None = _f("a bundled machine or machine file instead of the rig: machine cases", default=None)
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """``[[cases]]``: one explicit case (unset keys: the ``[batch]`` defaults)."""
+
+    label: str | None = _f("shown in the progress and the exports (unset: from the overrides)", default=None)
+    overrides: dict = _f("rig overrides of this case, on top of [batch] overrides", default_factory=dict,
+                         kind="mapping")
+    rig: str = _f("bundled rig name or rig file", default=Case.rig)
+    law: str = _f("'poly5' or a law.json file (not with optimize)", default=Case.law)
+    fidelity: str = _f("fidelity of the simulation", default=FIDELITY, choices=FIDELITIES)
+    cycles: int = _f("cycles of the simulation", "-", min=1, min_inclusive=True, default=1)
+    step: float = _f("mechanical step", "s", min=0.0, default=STEP_S)
+    substeps: int = _f("electrical sub-steps per mechanical step", "-", min=1, min_inclusive=True, default=SUBSTEPS)
+    check_stability: bool = _f("refuse a rig whose sampled cascade is unstable", default=True)
+    optimize: dict | None = _f("an optimisation request of this case (keys as in [optimize], no lists)",
+                               default=None, kind="mapping")
+    machine: str | None = _f("a bundled machine or machine file: a machine case", default=None)
+
+
+#: the sections of a batch file: name -> section class (``[[cases]]``: an array of CaseSpec tables)
+SECTIONS = {"batch": BatchSpec, "cases": CaseSpec}
 _TOP_KEYS = ("batch", "cases", "grid", "factorial", "optimize")
+#: the keys of a section that are fields of :class:`Case`
+_CASE_FIELDS = ("fidelity", "cycles", "step", "substeps", "check_stability")
 
 
 def load_batch(path) -> Batch:
@@ -276,7 +314,7 @@ def batch_from_dict(data: Mapping, base_dir=".", source="<batch>", default_name=
     if not data:
         raise BatchError(f"{source}: empty batch file; give [batch] (its defaults make one case), [[cases]], "
                          "[grid] or [factorial] (see README, 'Batch runs')")
-    _check_keys(data, _TOP_KEYS, f"{source}", "section")
+    check_keys(data, _TOP_KEYS, f"{source}", BatchError, what="section")
     name, timeseries, maker = _batch_section(data, base_dir, source, default_name)
     _explicit_cases(data.get("cases", []), maker, base_dir, source)
     if "grid" in data:
@@ -315,15 +353,13 @@ def _batch_section(data, base_dir, source, default_name):
     top = data.get("batch", {})
     if not isinstance(top, Mapping):
         raise BatchError(f"{source}: [batch] must be a table")
-    _check_keys(top, _BATCH_KEYS, f"{source} [batch]")
-    name = top.get("name", default_name)
-    if not isinstance(name, str) or not name.strip():
+    given = check_section(BatchSpec, dict(top), f"{source} [batch]", BatchError)
+    name = given.get("name", default_name)
+    if not name.strip():
         raise BatchError(f"{source} [batch]: key 'name' = {name!r}: must be a non-empty string")
-    defaults = _case_fields(top, f"{source} [batch]", base_dir)
-    base_overrides = _flat_overrides(top.get("overrides", {}), f"{source} [batch] overrides")
-    timeseries = top.get("timeseries", False)
-    if not isinstance(timeseries, bool):
-        raise BatchError(f"{source} [batch]: key 'timeseries' = {timeseries!r}: must be true or false")
+    defaults = _case_fields(given, f"{source} [batch]", base_dir)
+    base_overrides = _flat_overrides(given.get("overrides", {}), f"{source} [batch] overrides")
+    timeseries = given.get("timeseries", False)
     requests = None
     if "optimize" in data:
         requests = _expand_requests(data["optimize"], f"{source} [optimize]")
@@ -338,7 +374,7 @@ def _explicit_cases(raw_cases, maker: _CaseMaker, base_dir, source):
         where = f"{source} [[cases]] #{i + 1}"
         if not isinstance(rc, Mapping):
             raise BatchError(f"{where}: must be a table")
-        _check_keys(rc, _CASE_KEYS, where)
+        rc = check_section(CaseSpec, dict(rc), where, BatchError)
         ov = _flat_overrides(rc.get("overrides", {}), f"{where} overrides")
         fields_ = _case_fields(rc, where, base_dir)
         own_req = None
@@ -350,8 +386,6 @@ def _explicit_cases(raw_cases, maker: _CaseMaker, base_dir, source):
             if "law" in rc:
                 raise BatchError(f"{where}: give 'law' or 'optimize', not both")
         label = rc.get("label")
-        if label is not None and not isinstance(label, str):
-            raise BatchError(f"{where}: key 'label' = {label!r}: must be a string")
         maker.add(ov, label or _label(ov) or f"case {i + 1}", fields_, own_law="law" in rc, own_request=own_req)
 
 
@@ -407,12 +441,6 @@ def _factorial_cases(fct, maker: _CaseMaker, source):
         maker.add(run, label, {})
 
 
-def _check_keys(d, allowed, where, what="key"):
-    unknown = sorted(set(d) - set(allowed))
-    if unknown:
-        raise BatchError(f"{where}: unknown {what} {unknown[0]!r}; allowed: {', '.join(allowed)}")
-
-
 def _flat_overrides(d, where, values_are_lists=False):
     """Nested tables -> dotted keys; the leaves are values (lists when ``values_are_lists``)."""
     if not isinstance(d, Mapping):
@@ -436,41 +464,16 @@ def _flat_overrides(d, where, values_are_lists=False):
     return out
 
 
-def _case_fields(d, where, base_dir) -> dict:
-    out = {}
-    if "machine" in d:
-        m = d["machine"]
-        if not isinstance(m, str):
-            raise BatchError(f"{where}: key 'machine' = {m!r}: must be a bundled machine name or a machine file")
-        out["machine"] = _rig_ref(m, base_dir)
-    if "rig" in d:
-        rig = d["rig"]
-        if not isinstance(rig, str):
-            raise BatchError(f"{where}: key 'rig' = {rig!r}: must be a bundled rig name or a rig file")
-        out["rig"] = _rig_ref(rig, base_dir)
-    if "law" in d:
-        if not isinstance(d["law"], str):
-            raise BatchError(f"{where}: key 'law' = {d['law']!r}: must be 'poly5' or a law.json file")
-        out["law"] = _law_ref(d["law"], base_dir, f"{where} law")
-    if "fidelity" in d:
-        if d["fidelity"] not in FIDELITIES:
-            raise BatchError(f"{where}: key 'fidelity' = {d['fidelity']!r}: allowed: {', '.join(FIDELITIES)}")
-        out["fidelity"] = d["fidelity"]
-    for key in ("cycles", "substeps"):
-        if key in d:
-            v = d[key]
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
-                raise BatchError(f"{where}: key {key!r} = {v!r}: must be an integer >= 1")
-            out[key] = v
-    if "step" in d:
-        v = d["step"]
-        if not (_is_number(v) and math.isfinite(v) and v > 0):
-            raise BatchError(f"{where}: key 'step' = {v!r}: must be a number > 0 [s]")
-        out["step"] = float(v)
-    if "check_stability" in d:
-        if not isinstance(d["check_stability"], bool):
-            raise BatchError(f"{where}: key 'check_stability' = {d['check_stability']!r}: must be true or false")
-        out["check_stability"] = d["check_stability"]
+def _case_fields(given, where, base_dir) -> dict:
+    """The :class:`Case` fields of a checked ``[batch]`` or ``[[cases]]`` table (rig, law and machine resolved
+    against the batch file's folder)."""
+    out = {k: given[k] for k in _CASE_FIELDS if k in given}
+    if given.get("machine") is not None:
+        out["machine"] = _rig_ref(given["machine"], base_dir)
+    if "rig" in given:
+        out["rig"] = _rig_ref(given["rig"], base_dir)
+    if "law" in given:
+        out["law"] = _law_ref(given["law"], base_dir, f"{where} law")
     return out
 
 
@@ -496,7 +499,7 @@ def _expand_requests(d, where) -> list[dict]:
     if not isinstance(d, Mapping):
         raise BatchError(f"{where}: must be a table of optimize() arguments")
     allowed = tuple(OPTIMIZE_DEFAULTS) + OPTIMIZE_EXTRA
-    _check_keys(d, allowed, where)
+    check_keys(d, allowed, where, BatchError)
     keys = list(d)
     axes = [d[k] if (isinstance(d[k], list) and k != "limits") else [d[k]] for k in keys]
     for k, ax in zip(keys, axes):
@@ -513,7 +516,7 @@ def normalize_request(request: Mapping | None, where="optimize") -> dict:
     """An optimisation request with every default filled in and the values checked."""
     allowed = tuple(OPTIMIZE_DEFAULTS) + OPTIMIZE_EXTRA
     request = dict(request or {})
-    _check_keys(request, allowed, where)
+    check_keys(request, allowed, where, BatchError)
     out = dict(OPTIMIZE_DEFAULTS)
     out.update(request)
     if not isinstance(out["cost"], str):

@@ -130,12 +130,12 @@ def test_batch_file_forms_and_errors(tmp_path):
     assert b.cases[1].optimize["cost"] == "peak_power" and b.cases[1].optimize["breakpoints"] == 6
     assert b.cases[0].optimize["verify"] is True  # defaults filled in
     for data, message in [
-        ({"batch": {"fidelty": "reduced"}}, "unknown key 'fidelty'"),
+        ({"batch": {"fidelty": "reduced"}}, "key 'fidelty': unknown key"),
         ({"grid": {"payload.mass": 1.0}}, "must be a list"),
         ({"grid": {"mass": [1.0]}}, "not a parameter"),
-        ({"optimize": {"costs": "energy"}}, "unknown key 'costs'"),
+        ({"optimize": {"costs": "energy"}}, "key 'costs': unknown key"),
         ({"batch": {"cycles": 0}}, "integer >= 1"),
-        ({"extra": {}}, "unknown section 'extra'"),
+        ({"extra": {}}, "key 'extra': unknown section"),
     ]:
         with pytest.raises(BatchError, match=message):
             batch_from_dict(data)
