@@ -35,7 +35,9 @@ import cmath
 import math
 import numbers
 
+from .defaults import STEP_S
 from .errors import SimulationError
+from .jsonio import plain
 
 #: largest memory a run may allocate for its time series [bytes] (2 GiB: a few hundred simulated
 #: seconds on the reference rig at the default step, far more than any study needs, and below the
@@ -55,7 +57,7 @@ _WHOLE_RTOL = 1e-12
 
 def _show(value) -> str:
     """``repr`` of a plain Python value (``1.5``, not ``np.float64(1.5)``)."""
-    return repr(value.item() if hasattr(value, "item") and not isinstance(value, (str, bytes)) else value)
+    return repr(plain(value))
 
 
 def _is_real(value) -> bool:
@@ -89,7 +91,7 @@ def check_grid(step, substeps, controller) -> None:
         Sampling periods ``current_period`` <= ``velocity_period`` <= ``position_period`` [s].
     """
     if not _is_real(step) or not math.isfinite(step) or step <= 0:
-        raise SimulationError(f"step {_show(step)}: must be a finite number > 0 [s] (default 125e-6)")
+        raise SimulationError(f"step {_show(step)}: must be a finite number > 0 [s] (default {STEP_S:g})")
     if isinstance(substeps, bool) or not isinstance(substeps, numbers.Integral) or substeps < 1:
         raise SimulationError(f"substeps {_show(substeps)}: must be an integer >= 1")
     step = float(step)

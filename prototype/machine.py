@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from . import guards
+from .defaults import FIDELITIES, FIDELITY, STEP_S, SUBSTEPS
 from .drivetrain import train as tr
 from .drivetrain import transmission as trans
 from .errors import PrototypeError, RigError, SimulationError
@@ -452,10 +453,10 @@ class MachineSimulation:
         Refuse an axis whose sampled cascade is unstable (before each run).
     """
 
-    def __init__(self, machine="two-axis", *, fidelity="multibody", step=125e-6, substeps=2, check_stability=True):
+    def __init__(self, machine="two-axis", *, fidelity=FIDELITY, step=STEP_S, substeps=SUBSTEPS, check_stability=True):
         self.machine = load_machine(machine)
-        if fidelity not in ("multibody", "reduced"):
-            raise SimulationError(f"fidelity {fidelity!r} unknown; allowed: multibody, reduced")
+        if fidelity not in FIDELITIES:
+            raise SimulationError(f"fidelity {fidelity!r} unknown; allowed: {', '.join(FIDELITIES)}")
         self.fidelity = fidelity
         self.step = float(step)
         self.substeps = int(substeps)

@@ -37,7 +37,7 @@ from . import guards
 from .drivetrain import stability as stab
 from .drivetrain import train as tr
 from .drivetrain import transmission as trans
-from .defaults import FIDELITIES  # noqa: F401  (also prototype.simulation.FIDELITIES)
+from .defaults import FIDELITIES, FIDELITY, STEP_S, SUBSTEPS  # FIDELITIES: also prototype.simulation.FIDELITIES
 from .errors import ControllerUnstableError, SimulationError
 from .kernel import Packed, check_cam, covering, pack
 from .mechanism import tables as tb
@@ -170,7 +170,7 @@ class Simulation:
         which takes it per run.
     """
 
-    def __init__(self, rig="paper", cam: Cam | None = None, *, fidelity="multibody", step=125e-6, substeps=2,
+    def __init__(self, rig="paper", cam: Cam | None = None, *, fidelity=FIDELITY, step=STEP_S, substeps=SUBSTEPS,
                  check_stability=True):
         if fidelity not in FIDELITIES:
             raise SimulationError(f"fidelity {fidelity!r} unknown; allowed: {', '.join(FIDELITIES)}")

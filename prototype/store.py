@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import PrototypeError
+from .jsonio import compact, plain
 
 #: ``PRAGMA application_id`` of a case store: the bytes ``PRTS``
 APPLICATION_ID = int.from_bytes(b"PRTS", "big")
@@ -118,21 +119,7 @@ def now_utc() -> str:
 
 def _json(obj) -> str:
     """Strict JSON of a stored value: NaN and infinities become null (``NaN`` is not JSON)."""
-    from .jsonio import json_ready
-
-    return json.dumps(json_ready(obj), default=_json_default, separators=(",", ":"), allow_nan=False)
-
-
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (set, frozenset, tuple)):
-        return list(obj)
-    if isinstance(obj, os.PathLike):
-        return os.fspath(obj)
-    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+    return compact(obj)
 
 
 def _check_header(path: Path) -> None:
@@ -673,8 +660,7 @@ FORMULA_PREFIXES = ("=", "+", "-", "@", "\t", "\r")
 def csv_cell(value):
     """A value as a CSV cell: numbers as numbers (floats exact), text that a spreadsheet would read
     as a formula (starting with ``= + - @``, tab or carriage return) prefixed with ``'``."""
-    if isinstance(value, np.generic):
-        value = value.item()  # np.float64 is a float whose repr is 'np.float64(...)'
+    value = plain(value)  # np.float64 is a float whose repr is 'np.float64(...)'
     if value is None:
         return ""
     if isinstance(value, bool):

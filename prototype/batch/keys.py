@@ -4,32 +4,19 @@ the project version and the model digest), their canonical JSON and its sha256, 
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ..errors import PrototypeError
+from ..jsonio import canonical
 from .spec import FIDELITIES, Batch, BatchError, Case, _is_number, _label, normalize_request
 
 
-def _canonical_default(obj):
-    import numpy as np
-
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, os.PathLike):
-        return os.fspath(obj)
-    raise TypeError(f"case input of type {type(obj).__name__} cannot be hashed")
-
-
 def canonical_json(obj) -> str:
-    """Canonical JSON: sorted keys, no spaces, shortest round-trip floats, no NaN."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False,
-                      default=_canonical_default)
+    """Canonical JSON: sorted keys, no spaces, shortest round-trip floats, no NaN (:func:`prototype.jsonio.canonical`)."""
+    return canonical(obj)
 
 
 def case_id(inputs: Mapping) -> str:

@@ -14,6 +14,7 @@ import traceback
 from functools import lru_cache
 
 from ..errors import PrototypeError
+from ..jsonio import plain_value
 from .keys import canonical_json
 
 #: built simulations a worker keeps (least recently used dropped first)
@@ -116,22 +117,10 @@ def _run_optimization(payload):
     optimal = getattr(res, "optimal", None)
     metrics = dict(optimal) if optimal else {}
     metrics["initial"] = getattr(res, "initial", None)
-    metrics["optimize"] = {k: _plain(getattr(res, k, None)) for k in _OPT_INFO if getattr(res, k, None) is not None}
+    metrics["optimize"] = {k: plain_value(getattr(res, k, None)) for k in _OPT_INFO if getattr(res, k, None) is not None}
     metrics["limits_ok"] = bool(getattr(res, "feasible", False))  # the request's limits (rig's with defaults)
     cam = getattr(res, "cam", None)
     return metrics, (cam.to_dict() if cam is not None else None), getattr(res, "optimal_result", None)
-
-
-def _plain(v):
-    import numpy as np
-
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, (str, int, float, bool, type(None), list, dict, tuple)):
-        return v
-    return str(v)
 
 
 def run_case(payload: dict) -> dict:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..defaults import STEP_S, SUBSTEPS
 from ..errors import PrototypeError
 
 
@@ -245,8 +246,8 @@ class IdentifyRequest:
     bounds: dict = field(default_factory=dict)
     fit_shift: bool = True
     reweight: bool = True
-    step: float = 125e-6
-    substeps: int = 2
+    step: float = STEP_S
+    substeps: int = SUBSTEPS
     max_nfev: int = 60
     diff_step: float = 1e-4
     check_stability: bool = True

@@ -5,22 +5,14 @@ import json
 import math
 from pathlib import Path
 
-import numpy as np
-
+from .. import jsonio
 from .checks import SizingReport
 
 
 def json_ready(value):
-    """Plain JSON: numpy values as Python values, NaN and infinities as null, tuples as lists."""
-    if isinstance(value, dict):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [json_ready(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+    """Plain JSON: numpy values as Python values, NaN and infinities as null, tuples as lists, keys as strings
+    (:func:`prototype.jsonio.json_ready`)."""
+    return jsonio.json_ready(value, str_keys=True)
 
 
 def _fmt(v, spec=".3g"):

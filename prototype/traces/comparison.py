@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..defaults import FIDELITY, STEP_S, SUBSTEPS
 from ..signals import SERIES
 from .alignment import MotionStart, find_motion_start
 from .mapping import SIGNALS, TraceSet, load_traces
@@ -273,7 +274,8 @@ def comparison_from_result(trace: TraceSet, run: SimulatedRun, start=None) -> Co
                       metrics=metrics, warnings=list(ms.warnings))
 
 
-def compare(rig, trace, fidelity="multibody", step=125e-6, substeps=2, check_stability=True, start=None) -> Comparison:
+def compare(rig, trace, fidelity=FIDELITY, step=STEP_S, substeps=SUBSTEPS, check_stability=True,
+            start=None) -> Comparison:
     """Simulate the run of a trace set on ``rig`` and compare (standstill and motion).
 
     Parameters

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..defaults import FIDELITY, STEP_S, SUBSTEPS
 from ..signals import SERIES
 from .mapping import TraceSet
 from .noise import moving_average
@@ -146,7 +147,7 @@ def model_on_rows(trace, run, name, rows, start, n_f):
     return y[rows - a]
 
 
-def run_simulation(rig, trace: TraceSet, fidelity="multibody", step=125e-6, substeps=2, check_stability=True,
+def run_simulation(rig, trace: TraceSet, fidelity=FIDELITY, step=STEP_S, substeps=SUBSTEPS, check_stability=True,
                    overrides=None, standstill=None) -> SimulatedRun:
     """Simulate the run of a trace set on ``rig`` (under the run's conditions) with a standstill lead.
 
