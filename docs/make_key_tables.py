@@ -1,9 +1,13 @@
-"""Write the key tables of ``docs/rigs.md`` and ``docs/catalog.md`` from the schemas, so that they cannot drift.
+"""Write the key tables of the input files' docs from their schemas, so that they cannot drift.
 
-Every section of a rig file is a frozen dataclass of ``prototype.rig``, and
-every catalogue entry one of ``prototype.sizing`` (``MotorRatings``,
-``DriveRatings``), whose fields carry their documentation, unit, bounds and
-default (``_f(...)``). This script renders one table per section between the
+Every section of every input file is a frozen dataclass whose fields carry
+their documentation, unit, bounds and default (``prototype.schema._f``): the
+rig file's (``prototype.rig``) in ``docs/rigs.md``, the catalogue entries'
+(``prototype.sizing``: ``MotorRatings``, ``DriveRatings``) in
+``docs/catalog.md``, the batch file's (``prototype.batch``) in
+``docs/batches.md``, the machine file's (``prototype.machine``) in
+``docs/machines.md`` and the trace mapping file's (``prototype.traces``) in
+``docs/traces.md``. This script renders one table per section between the
 markers of each file; ``tests/unit/test_docs.py`` fails when a file is not
 what the schema gives.
 
@@ -34,8 +38,12 @@ def _bounds(meta) -> str:
 
 
 def _default(f) -> str:
-    if f.default is dataclasses.MISSING:
+    from prototype.schema import required
+
+    if required(f):
         return "**required**"
+    if f.default is dataclasses.MISSING:  # a default_factory: an empty table
+        return "`{}`" if isinstance(f.default_factory(), dict) else f"`{f.default_factory()!r}`"
     if f.default is None:
         return "unset"
     if isinstance(f.default, bool):
@@ -53,7 +61,8 @@ def _table(title, cls, note="", required=None, suffixed=None):
     doc = (cls.__doc__ or "").strip().splitlines()[0]
     doc = doc.split(":", 1)[1].strip() if doc.startswith("``[") and ":" in doc else doc
     doc = doc[:1].upper() + doc[1:]
-    out = [f"### `{title}`{note}", "", doc, "", "| key | meaning | unit | allowed | default |", "|---|---|---|---|---|"]
+    heading = f"### `{title}`" if title else "### The top of the file"
+    out = [heading + note, "", doc, "", "| key | meaning | unit | allowed | default |", "|---|---|---|---|---|"]
     alias = {si: name for name, (si, _) in (suffixed or {}).items()}
     for f in dataclasses.fields(cls):
         meta = f.metadata
@@ -87,8 +96,43 @@ def catalog_tables() -> str:
     return "\n".join(out + [END])
 
 
+def batch_tables() -> str:
+    """The Markdown of the batch file's key tables (``prototype.batch``)."""
+    from prototype.batch import spec
+
+    out = [BEGIN, ""]
+    out += _table("[batch]", spec.BatchSpec, " (optional)")
+    out += _table("[[cases]]", spec.CaseSpec, " (any number)")
+    return "\n".join(out + [END])
+
+
+def machine_tables() -> str:
+    """The Markdown of the machine file's key tables (``prototype.machine``)."""
+    from prototype import machine
+
+    out = [BEGIN, ""]
+    out += _table("[machine]", machine.MachineSpec)
+    out += _table("[bus]", machine.BusSpec, " (optional)")
+    out += _table("[axes.NAME]", machine.AxisSpec, " (one or more)")
+    return "\n".join(out + [END])
+
+
+def trace_tables() -> str:
+    """The Markdown of the trace mapping file's key tables (``prototype.traces``)."""
+    from prototype.traces import mapping
+
+    out = [BEGIN, ""]
+    out += _table("", mapping.MappingSpec)
+    for name, cls in mapping.SECTIONS.items():
+        out += _table(f"[{name}]", cls)
+    for name, cls in mapping.NAMED.items():
+        out += _table(f"[{name}.NAME]", cls, " (one or more)")
+    return "\n".join(out + [END])
+
+
 #: file -> its generated part
-FILES = {"rigs.md": rig_tables, "catalog.md": catalog_tables}
+FILES = {"rigs.md": rig_tables, "catalog.md": catalog_tables, "batches.md": batch_tables,
+         "machines.md": machine_tables, "traces.md": trace_tables}
 
 
 def render(text: str, tables) -> str:

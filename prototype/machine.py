@@ -91,6 +91,10 @@ class AxisSpec:
     overrides: dict = _f("rig overrides {\"dotted.key\" = value}", default_factory=dict, kind="mapping")
 
 
+#: the sections of a machine file: name -> section class (``axes``: a table of named tables)
+SECTIONS = {"machine": MachineSpec, "bus": BusSpec, "axes": AxisSpec}
+
+
 @dataclass
 class Axis:
     """One axis of a loaded machine."""

@@ -229,7 +229,7 @@ class BatchSpec:
 
 @dataclass(frozen=True)
 class CaseSpec:
-    """``[[cases]]``: one explicit case (unset keys: the ``[batch]`` defaults)."""
+    """``[[cases]]``: one explicit case; the keys it does not give take the [batch] defaults."""
 
     label: str | None = _f("shown in the progress and the exports (unset: from the overrides)", default=None)
     overrides: dict = _f("rig overrides of this case, on top of [batch] overrides", default_factory=dict,

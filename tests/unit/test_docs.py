@@ -17,10 +17,11 @@ def _generator():
     return mod
 
 
-@pytest.mark.parametrize("name", ["rigs.md", "catalog.md"])
+@pytest.mark.parametrize("name", ["rigs.md", "catalog.md", "batches.md", "machines.md", "traces.md"])
 def test_key_tables_are_what_the_schema_gives(name):
-    """docs/rigs.md and docs/catalog.md hold exactly the tables generated from prototype/rig/schema.py and
-    prototype/sizing/ratings.py (python docs/make_key_tables.py rewrites them)."""
+    """docs/rigs.md, catalog.md, batches.md, machines.md and traces.md hold exactly the tables generated from
+    the schemas of their files (prototype/rig/schema.py, prototype/sizing/ratings.py, prototype/batch/spec.py,
+    prototype/machine.py, prototype/traces/mapping.py; python docs/make_key_tables.py rewrites them)."""
     gen = _generator()
     text = (DOCS / name).read_text()
     assert text == gen.render(text, gen.FILES[name]), f"docs/{name} is stale: run python docs/make_key_tables.py"
@@ -37,6 +38,25 @@ def test_the_rig_tables_list_every_key_the_validator_accepts():
         block = text.split(f"### `[{name}")[1].split("###")[0]
         for f in dataclasses.fields(cls):
             assert f"| `{f.name}` |" in block, (name, f.name)
+
+
+@pytest.mark.parametrize("doc, sections", [
+    ("batches.md", "prototype.batch.spec:SECTIONS"),
+    ("machines.md", "prototype.machine:SECTIONS"),
+    ("traces.md", "prototype.traces.mapping:SECTIONS"),
+    ("traces.md", "prototype.traces.mapping:NAMED"),
+])
+def test_the_input_file_tables_list_every_key_the_validator_accepts(doc, sections):
+    """An independent look at the other input files' schemas: every field of every section class that the
+    validator checks a table against appears as a row of its doc's tables."""
+    import dataclasses
+    import importlib
+
+    module, name = sections.split(":")
+    text = (DOCS / doc).read_text()
+    for cls in getattr(importlib.import_module(module), name).values():
+        for f in dataclasses.fields(cls):
+            assert f"| `{f.name}` |" in text, (doc, cls.__name__, f.name)
 
 
 def _text_files():
