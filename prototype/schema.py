@@ -214,9 +214,10 @@ def check_value(f: dataclasses.Field, value, src: str, error=PrototypeError):
     name, meta, kind = f.name, f.metadata, kind_of(f)
     allow_none = "None" in str(f.type)
     choices = meta.get("choices")
-    if choices is not None:
-        if value not in choices or (isinstance(value, bool) and not any(c is value for c in choices)):
-            raise error(f"{where(src, name)} = {plain(value)!r}: allowed: {show_choices(choices)}")
+    value = plain(value)  # numpy scalars as Python values (np.True_ is True)
+    if choices is not None:  # of the same type: 1 is not True, 1.0 is not 1
+        if not any(c is value or (type(c) is type(value) and c == value) for c in choices):
+            raise error(f"{where(src, name)} = {value!r}: allowed: {show_choices(choices)}")
         return value
     if kind == "number":
         return check_number(value, name, src, meta, allow_none=allow_none, error=error)

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, field
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
-from ..defaults import STEP_S, SUBSTEPS
+from ..defaults import FIDELITIES, STEP_S, SUBSTEPS
 from ..errors import PrototypeError
+from ..schema import _f, check_value
 
 
 class IdentificationError(PrototypeError):
@@ -184,16 +185,8 @@ def _by_key(d, what):
     return {resolve_parameter(k): v for k, v in d.items()}
 
 
-def _integer(value, what, low, allowed):
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
-        raise IdentificationError(f"{what} = {value!r}: must be {allowed}")
-    return int(value)
-
-
-def _positive(value, what):
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or value <= 0:
-        raise IdentificationError(f"{what} = {value!r}: must be a finite number > 0")
-    return float(value)
+#: what the messages about an option of the request name
+REQUEST = "identification request"
 
 
 @dataclass(frozen=True)
@@ -238,29 +231,35 @@ class IdentifyRequest:
         Seed of the bootstrap.
     """
 
-    rig: object
-    traces: tuple
-    keys: tuple
-    fidelity: str = "reduced"
-    initial: dict = field(default_factory=dict)
-    bounds: dict = field(default_factory=dict)
-    fit_shift: bool = True
-    reweight: bool = True
-    step: float = STEP_S
-    substeps: int = SUBSTEPS
-    max_nfev: int = 60
-    diff_step: float = 1e-4
-    check_stability: bool = True
-    bootstrap: int = BOOTSTRAP_REPLICATES
-    between_runs: bool = True
-    sensitivity: object = True
-    seed: int = 0
+    rig: object = _f("the start rig (a Rig, a bundled name or a rig file)", kind="any")
+    traces: tuple = _f("the recorded runs (TraceSets or mapping files)", kind="any")
+    keys: tuple = _f("the parameters (short names or rig keys)", kind="any")
+    fidelity: str = _f("fidelity of the simulations", default="reduced", choices=FIDELITIES)
+    initial: dict = _f("start values {key: value} instead of the rig's", "rig units", default_factory=dict,
+                       kind="any")
+    bounds: dict = _f("{key: (lower, upper)} (unset: the schema's range within a decade of the start)", "rig units",
+                      default_factory=dict, kind="any")
+    fit_shift: bool = _f("refine the motion starts on the identified rig and fit again if they move", default=True)
+    reweight: bool = _f("reweight each residual block by its RMS and correlation time", default=True)
+    step: float = _f("mechanical time step of the simulations", "s", min=0.0, default=STEP_S)
+    substeps: int = _f("electrical sub-steps per step", "-", min=1, min_inclusive=True, default=SUBSTEPS)
+    max_nfev: int = _f("evaluation budget of each least-squares pass", "-", min=1, min_inclusive=True, default=60)
+    diff_step: float = _f("finite-difference step on the scaled parameters", "-", min=0.0, default=1e-4)
+    check_stability: bool = _f("check the sampled cascade's stability before each simulation", default=True)
+    bootstrap: int = _f("block-bootstrap replicates", "-", min=0, min_inclusive=True, default=BOOTSTRAP_REPLICATES,
+                        note=" (0: no bootstrap)")
+    between_runs: bool = _f("fit each run alone too, for the spread between runs", default=True)
+    sensitivity: object = _f("effects of the fixed parameters and the motion starts ('all': the bodies' too)",
+                             default=True, choices=(True, False, "all"))
+    seed: int = _f("seed of the bootstrap", "-", min=0, min_inclusive=True, default=0)
 
     def __post_init__(self):
-        from ..simulation import FIDELITIES
         from ..traces import TraceSet
 
         put = object.__setattr__
+        for f in fields(self):  # the options: the one validator of every input (prototype.schema)
+            if f.metadata["kind"] != "any":  # rig, traces, keys, initial, bounds: checked below
+                put(self, f.name, check_value(f, getattr(self, f.name), REQUEST, IdentificationError))
         traces = self.traces
         if isinstance(traces, (str, Path, TraceSet)):
             traces = (traces,)
@@ -283,19 +282,6 @@ class IdentifyRequest:
                 raise IdentificationError(f"start value of {label(k)} ({k}) = {v!r}: must be a finite number")
         put(self, "initial", {k: float(v) for k, v in initial.items()})
         put(self, "bounds", bounds)
-        if self.fidelity not in FIDELITIES:
-            raise IdentificationError(f"fidelity = {self.fidelity!r}: allowed: {', '.join(FIDELITIES)}")
-        for name in ("fit_shift", "reweight", "check_stability", "between_runs"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise IdentificationError(f"{name} = {getattr(self, name)!r}: must be True or False")
-        if not (isinstance(self.sensitivity, (bool, np.bool_)) or self.sensitivity == "all"):
-            raise IdentificationError(f"sensitivity = {self.sensitivity!r}: allowed: True, False, 'all'")
-        put(self, "step", _positive(self.step, "step"))
-        put(self, "diff_step", _positive(self.diff_step, "diff_step"))
-        put(self, "substeps", _integer(self.substeps, "substeps", 1, "an integer >= 1"))
-        put(self, "max_nfev", _integer(self.max_nfev, "max_nfev", 1, "an integer >= 1"))
-        put(self, "bootstrap", _integer(self.bootstrap, "bootstrap", 0, "an integer >= 0 (0: no bootstrap)"))
-        put(self, "seed", _integer(self.seed, "seed", 0, "an integer >= 0"))
 
     @property
     def bodies_sensitivity(self) -> bool:

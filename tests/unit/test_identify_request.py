@@ -31,16 +31,16 @@ def test_names_become_rig_keys_and_values_floats():
     ({"initial": {"mu_s": math.nan}}, "start value of mu_s .* = nan: must be a finite number"),
     ({"initial": {"mu_s": "12"}}, "must be a finite number"),
     ({"bounds": [(0, 1)]}, "bounds = .*: must be a mapping"),
-    ({"fidelity": "exact"}, "fidelity = 'exact': allowed: multibody, reduced"),
-    ({"bootstrap": -3}, r"bootstrap = -3: must be an integer >= 0 \(0: no bootstrap\)"),
-    ({"bootstrap": 2.5}, "bootstrap = 2.5: must be an integer"),
-    ({"max_nfev": 0}, "max_nfev = 0: must be an integer >= 1"),
-    ({"substeps": True}, "substeps = True: must be an integer >= 1"),
-    ({"step": 0.0}, "step = 0.0: must be a finite number > 0"),
-    ({"diff_step": math.inf}, "diff_step = inf: must be a finite number > 0"),
-    ({"reweight": "yes"}, "reweight = 'yes': must be True or False"),
-    ({"sensitivity": "some"}, "sensitivity = 'some': allowed: True, False, 'all'"),
-    ({"seed": -1}, "seed = -1: must be an integer >= 0"),
+    ({"fidelity": "exact"}, "'fidelity' = 'exact': allowed: multibody, reduced"),
+    ({"bootstrap": -3}, r"'bootstrap' = -3: must be an integer >= 0 \(0: no bootstrap\)"),
+    ({"bootstrap": 2.5}, "'bootstrap' = 2.5: must be an integer"),
+    ({"max_nfev": 0}, "'max_nfev' = 0: must be an integer >= 1"),
+    ({"substeps": True}, "'substeps' = True: must be an integer >= 1"),
+    ({"step": 0.0}, "'step' = 0.0: must be > 0 s"),
+    ({"diff_step": math.inf}, "'diff_step' = inf: must be finite"),
+    ({"reweight": "yes"}, "'reweight' = 'yes': must be true or false"),
+    ({"sensitivity": "some"}, "'sensitivity' = 'some': allowed: True, False, all"),
+    ({"seed": -1}, "'seed' = -1: must be an integer >= 0"),
 ])
 def test_bad_values_are_refused_in_one_line(kw, match):
     args = {"rig": "paper", "traces": [MAP], "params": ["mu_s"]}
@@ -53,7 +53,7 @@ def test_bad_values_are_refused_in_one_line(kw, match):
 def test_the_wrapper_checks_the_request_before_any_work():
     """identify(rig, traces, params, **options) makes the request first: a bad option fails before the rig or
     a trace is read (here neither exists)."""
-    with pytest.raises(IdentificationError, match="max_nfev = -1"):
+    with pytest.raises(IdentificationError, match="'max_nfev' = -1"):
         identify("no-such-rig", ["no-such-map.toml"], ["P_li"], max_nfev=-1)
     with pytest.raises(TypeError):
         identify("paper", [MAP], ["P_li"], max_evaluations=10)  # not an option of the request
