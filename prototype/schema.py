@@ -93,7 +93,7 @@ def kind_of(f: dataclasses.Field) -> str:
     kind = f.metadata.get("kind")
     if kind:
         return kind
-    ftype = str(f.type)
+    ftype = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
     if "bool" in ftype:
         return "bool"
     for prefix, kind in (("str", "str"), ("int", "integer"), ("float", "number")):
@@ -114,8 +114,14 @@ def show_choices(choices) -> str:
 
 
 def _unit(meta) -> str:
-    unit = meta.get("unit") or ""
+    unit = _unit_name(meta)
     return f" [{unit}]" if unit else ""
+
+
+def _unit_name(meta) -> str:
+    """The unit a message states ('' for none and for dimensionless '-')."""
+    unit = meta.get("unit") or ""
+    return "" if unit == "-" else unit
 
 
 def _bounds_text(meta, fmt=lambda v: f"{v:g}") -> str:
@@ -140,7 +146,7 @@ def check_number(value, key, src, meta, allow_none=False, error=PrototypeError):
     """A finite real within the field's bounds, as a float."""
     if value is None and allow_none:
         return None
-    unit = meta.get("unit") or ""
+    unit = _unit_name(meta)
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise error(f"{where(src, key)} = {plain(value)!r}: must be a number{_unit(meta)}")
     value = float(value)
@@ -212,7 +218,7 @@ def _range(value, key, src, meta, error):
 def check_value(f: dataclasses.Field, value, src: str, error=PrototypeError):
     """One key's value checked against its field: the value as the section holds it, or ``error``."""
     name, meta, kind = f.name, f.metadata, kind_of(f)
-    allow_none = "None" in str(f.type)
+    allow_none = "None" in str(f.type)  # an annotation 'float | None' (a string, or the type itself)
     choices = meta.get("choices")
     value = plain(value)  # numpy scalars as Python values (np.True_ is True)
     if choices is not None:  # of the same type: 1 is not True, 1.0 is not 1

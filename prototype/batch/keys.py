@@ -4,14 +4,13 @@ the project version and the model digest), their canonical JSON and its sha256, 
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ..errors import PrototypeError
 from ..jsonio import canonical
-from .spec import FIDELITIES, Batch, BatchError, Case, _is_number, _label, normalize_request
+from .spec import Batch, BatchError, Case, _label, check_case, normalize_request
 
 
 def canonical_json(obj) -> str:
@@ -88,6 +87,7 @@ class _Resolver:
         from .. import __version__, source_digest
 
         where = f"case {index + 1}" + (f" ({case.label})" if case.label else "")
+        check_case(case, where)
         if case.machine is not None:
             return self._resolve_machine(case, where)
         try:
@@ -99,14 +99,6 @@ class _Resolver:
                 if k not in flat:
                     raise BatchError(f"override {k!r}: not a parameter")
             overrides = {k: flat[k] for k in sorted(overrides)}  # validated, canonical types
-            if case.fidelity not in FIDELITIES:
-                raise BatchError(f"fidelity {case.fidelity!r}: allowed: {', '.join(FIDELITIES)}")
-            if not (isinstance(case.cycles, int) and not isinstance(case.cycles, bool) and case.cycles >= 1):
-                raise BatchError(f"cycles {case.cycles!r}: must be an integer >= 1")
-            if not (isinstance(case.substeps, int) and not isinstance(case.substeps, bool) and case.substeps >= 1):
-                raise BatchError(f"substeps {case.substeps!r}: must be an integer >= 1")
-            if not (_is_number(case.step) and math.isfinite(case.step) and case.step > 0):
-                raise BatchError(f"step {case.step!r}: must be a number > 0 [s]")
             if case.optimize is not None:
                 request = normalize_request(case.optimize)
                 if request["limits"]:
@@ -152,10 +144,6 @@ class _Resolver:
         try:
             if case.optimize is not None:
                 raise BatchError("a machine case simulates (machine optimisation: prototype machine optimize)")
-            if case.fidelity not in FIDELITIES:
-                raise BatchError(f"fidelity {case.fidelity!r}: allowed: {', '.join(FIDELITIES)}")
-            if not (isinstance(case.cycles, int) and not isinstance(case.cycles, bool) and case.cycles >= 1):
-                raise BatchError(f"cycles {case.cycles!r}: must be an integer >= 1")
             machine = load_machine(case.machine)
             overrides = dict(case.overrides)
             if overrides:

@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 
 from ..defaults import FIDELITIES, FIDELITY, STEP_S, SUBSTEPS
 from ..errors import PrototypeError, RigError
-from ..schema import _f, check_keys, check_section
+from ..schema import _f, check_keys, check_section, check_value, field_of
 from ..tomlfile import load_toml
 
 #: arguments of :func:`prototype.optimize.optimize` a request may give, with their defaults
@@ -475,6 +475,12 @@ def _case_fields(given, where, base_dir) -> dict:
     if "law" in given:
         out["law"] = _law_ref(given["law"], base_dir, f"{where} law")
     return out
+
+
+def check_case(case: Case, where: str) -> None:
+    """The run settings of a :class:`Case` made in Python, checked against the ``[[cases]]`` schema."""
+    for key in ("fidelity", "cycles", "step", "substeps", "check_stability"):
+        check_value(field_of(CaseSpec, key), getattr(case, key), where, BatchError)
 
 
 def _rig_ref(value: str, base_dir: Path) -> str:

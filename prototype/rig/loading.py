@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 from pathlib import Path
 
 from ..errors import RigError
 from ..mechanism import linkage as lkmod
+from ..schema import check_keys
 from ..tomlfile import load_toml
 from .bodies import _cad_bodies, _resolve_body, _with_cad
 from .build import _build_linkage
@@ -65,11 +65,7 @@ def rig_from_dict(data: dict, path: Path | None = None, source: str | None = Non
     if not isinstance(data, dict):
         raise RigError(f"{src}: a rig must be a table of sections")
     _old_format_hint(data, src)
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        close = difflib.get_close_matches(unknown[0], sorted(_TOP_KEYS), n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise RigError(f"{_where(src, unknown[0])}: unknown section or key{hint}; allowed: {', '.join(sorted(_TOP_KEYS))}")
+    check_keys(data, sorted(_TOP_KEYS), src, RigError, what="section or key")
     sections = {}
     for name, cls in _SECTIONS.items():
         if name not in data:

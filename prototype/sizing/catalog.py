@@ -119,9 +119,7 @@ def load_catalog(path=None) -> Catalog:
     p = Path(path) if path is not None else BUNDLED_CATALOG
     data = load_toml(p, CatalogError, "catalogue file")
     src = str(p)
-    extra = sorted(set(data) - {"sources", "drives", "motors", "description", "notes"})
-    if extra:
-        raise CatalogError(f"{src}: key '{extra[0]}': unknown section; allowed: sources, drives, motors, description, notes")
+    check_keys(data, ("sources", "drives", "motors", "description", "notes"), src, CatalogError, what="section")
     documents = data.get("sources", {})
     if not isinstance(documents, dict) or not documents:
         raise CatalogError(f"{src}: missing [sources.ID] tables (every value needs a source)")
