@@ -43,8 +43,8 @@ files), :mod:`~prototype.batch.keys` (resolution, canonical JSON, case ids),
 from .backends import DASK_TASK_TARGET_S, MAX_CHUNK, THREAD_ENV, default_workers, run_cases
 from .keys import ResolvedCase, canonical_json, case_id, case_inputs, resolve
 from .runner import BatchReport, BatchRunner, run_batch
-from .spec import (FIDELITIES, OPTIMIZE_DEFAULTS, OPTIMIZE_EXTRA, Batch, BatchError, Case, batch_from_dict,
-                   factorial, factorial_design, grid, load_batch, normalize_request)
+from .spec import (FIDELITIES, OPTIMIZE_DEFAULTS, OPTIMIZE_EXTRA, Batch, BatchError, BatchSpec, Case, CaseSpec,
+                   batch_from_dict, check_case, factorial, factorial_design, grid, load_batch, normalize_request)
 from .worker import SIMULATION_CACHE_SIZE, run_case, versions, warm_up
 
 __all__ = ["Case", "Batch", "BatchReport", "BatchRunner", "BatchError", "run_batch", "load_batch", "batch_from_dict",

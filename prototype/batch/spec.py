@@ -2,7 +2,9 @@
 products, two-level factorial designs) and batch files (TOML, :func:`load_batch`).
 
 Everything here runs in the parent process, before a store is opened: a bad batch file is a
-:class:`BatchError` naming the file, the section and the key.
+:class:`BatchError` naming the file, the section and the key. ``[batch]`` and ``[[cases]]`` are schema
+sections (:class:`BatchSpec`, :class:`CaseSpec`) checked by the one validator of every input file
+(:mod:`prototype.schema`).
 """
 from __future__ import annotations
 

@@ -7,7 +7,10 @@ file, column or key, the value and what is allowed: unknown keys, missing
 columns, time not strictly increasing, units not understood, gaps (a time
 step above :data:`GAP_FACTOR` median sample periods), constant columns,
 values beyond :data:`CEILINGS` or beyond :data:`PLAUSIBLE_FACTOR` times the
-rig's ratings, a trace that does not cover the cycles of the law.
+rig's ratings, a trace that does not cover the cycles of the law. The tables are
+schema sections (:class:`MappingSpec`, :class:`FileSpec`, :class:`TimeSpec`,
+:class:`RunSpec`, :class:`SignalSpec`) checked by the one validator of every
+input file (:mod:`prototype.schema`).
 
 Mapping file
 ------------
