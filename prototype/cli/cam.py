@@ -60,6 +60,7 @@ def _slider_travel_map(rig_name, cam):
 
     import numpy as np
 
+    from ..defaults import STEP_S, SUBSTEPS
     from ..kernel import pack
     from ..mechanism.kinematics import output_series
     from ..motion.camtable import SlaveMap
@@ -71,7 +72,7 @@ def _slider_travel_map(rig_name, cam):
         raise PrototypeError(f"rig '{rig.name}': --slave-unit mm needs an [output] with a direction (a travel) in the "
                              "rig file")
     lo, hi = cam_range(cam)
-    build = pack(rig, (lo, hi), 62.5e-6)
+    build = pack(rig, (lo, hi), STEP_S / SUBSTEPS)  # the default sub-step; the cam table reads only the tables
     step = 1e-3  # [rad]; a grid through the output's reference angle, so that the travel is exactly 0 there
     ref = rig.linkage.output.theta_ref
     k = np.arange(math.floor((lo - 0.05 - ref) / step), math.ceil((hi + 0.05 - ref) / step) + 1)
