@@ -2,11 +2,11 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import tempfile
 from pathlib import Path
 
 from ..errors import PrototypeError
+from ..jsonio import dumps, json_ready
 
 
 def _say(args, text=""):
@@ -16,7 +16,7 @@ def _say(args, text=""):
 
 
 def _print_json(doc):
-    print(json.dumps(_json_ready(doc), indent=2, allow_nan=False))
+    print(dumps(doc))
 
 
 def _result(args, doc):
@@ -27,13 +27,11 @@ def _result(args, doc):
 
 def write_json(path, doc, indent=2):
     """Write plain JSON (numpy values as Python numbers, NaN and infinities as null, never ``NaN``)."""
-    Path(path).write_text(json.dumps(_json_ready(doc), indent=indent, allow_nan=False) + "\n")
+    Path(path).write_text(dumps(doc, indent=indent) + "\n")
 
 
 def _json_ready(value):
     """Plain JSON: numpy scalars and arrays as Python values, NaN and infinities as null."""
-    from ..jsonio import json_ready
-
     return json_ready(value)
 
 
