@@ -235,7 +235,6 @@ def test_time_series_saved_on_request(tmp_path):
     np.testing.assert_array_equal(series["p_el"], direct["p_el"])
 
 
-@pytest.mark.skipif(importlib.util.find_spec("prototype.optimize") is None, reason="prototype.optimize absent")
 def test_optimisation_request_case(tmp_path):
     from prototype.motion.cam import Cam
 
@@ -251,7 +250,6 @@ def test_optimisation_request_case(tmp_path):
     assert Cam.from_dict(row["output_law"]).n_free > 0
 
 
-@pytest.mark.skipif(importlib.util.find_spec("prototype.optimize") is None, reason="prototype.optimize absent")
 def test_a_batch_chooses_the_gradients(tmp_path):
     """``gradients`` is a request key: the exact and the finite-difference runs are separate cases, each
     recorded with its gradients, and the same 3 SLSQP iterations from Poly5 land on the same energy (the

@@ -49,16 +49,6 @@ LEDGER_RTOL = 5e-3
 CONVERGENCE_RTOL = 5e-3
 
 
-def _require_multibody():
-    """Skip (only) when the multibody module cannot be imported or lacks MultibodyModel."""
-    try:
-        import prototype.mechanism.multibody as mb
-    except Exception as exc:  # noqa: BLE001 - the module is being written concurrently
-        pytest.skip(f"prototype.mechanism.multibody not importable: {exc!r}")
-    if not hasattr(mb, "MultibodyModel"):
-        pytest.skip("prototype.mechanism.multibody has no MultibodyModel yet")
-
-
 # ---------------------------------------------------------------------------
 # shared runs
 # ---------------------------------------------------------------------------
@@ -80,7 +70,6 @@ def reduced_half():
 
 @pytest.fixture(scope="module")
 def multibody():
-    _require_multibody()
     sim = Simulation("paper", fidelity="multibody")
     yield sim
     sim.close()
@@ -93,7 +82,6 @@ def multibody_run(multibody):
 
 @pytest.fixture(scope="module")
 def multibody_half():
-    _require_multibody()
     sim = Simulation("paper", fidelity="multibody", step=62.5e-6, substeps=2)
     try:
         yield sim.run(cycles=1)
@@ -501,7 +489,6 @@ def test_a_simulation_that_is_not_closed_releases_its_exudyn_system(monkeypatch)
     The Exudyn system holds the model's pre-step callback (a bound method), so the model is never
     collected on its own; Simulation.__del__ calls close(), which resets the system container.
     """
-    _require_multibody()
     import gc
 
     from prototype.mechanism import multibody as mb

@@ -190,7 +190,7 @@ def test_no_path_no_file(tmp_path, monkeypatch):
 
 
 def test_figures_are_not_registered_with_pyplot():
-    plt = pytest.importorskip("matplotlib.pyplot")
+    import matplotlib.pyplot as plt  # a core dependency: no skip
     before = plt.get_fignums()
     plots.simulation_figures(_fake_result())
     assert plt.get_fignums() == before
