@@ -377,6 +377,7 @@ def test_set_is_applied_and_validated_like_the_rig_file(tmp_path, capsys):
 _MAIN = "import sys; from prototype.cli import main; sys.exit(main())"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("argv_of, status", [
     (lambda f, o: ["rig", str(f["bin_toml"])], 2),
     (lambda f, o: ["simulate", *R, "--step", "0", "--out", o], 2),
@@ -391,6 +392,7 @@ def test_subprocess_rows(argv_of, status, files, tmp_path):
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_broken_pipe_is_a_quiet_exit(tmp_path):
     """``prototype check paper --json | head``: the reader goes away; no BrokenPipeError traceback."""
     proc = subprocess.Popen([sys.executable, "-c", _MAIN, "check", "paper", "--json"], stdout=subprocess.PIPE,

@@ -175,6 +175,7 @@ def _metrics(store, name):
         return {c["case_id"]: c["metrics"] for c in st.cases(name)}
 
 
+@pytest.mark.slow
 def test_a_failing_case_is_recorded_and_the_others_finish(tmp_path):
     cases = [_reduced({"payload.mass": 0.5}),
              _reduced({"controller.velocity_integral_gain": 26000.0}, label="published K_I^v"),  # unstable
@@ -197,6 +198,7 @@ def test_a_failing_case_is_recorded_and_the_others_finish(tmp_path):
     assert (retry.ran, retry.failed) == (1, 1)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not HAVE_DASK, reason="needs dask[distributed]")
 def test_local_processes_local_dask_and_this_process_give_identical_metrics(tmp_path):
     # pairs that differ in the drive only share a built model in a worker (run with overrides), the others
@@ -314,6 +316,7 @@ def _finished(store):
         con.close()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses SIGKILL and /proc")
 def test_a_run_killed_with_sigkill_resumes_and_ends_with_every_case_once(tmp_path):
     bf = tmp_path / "kill.toml"

@@ -447,6 +447,7 @@ def test_validation_of_the_unperturbed_rig_against_its_own_traces(tmp_path):
 # --------------------------------------------------------------------------- command line
 
 
+@pytest.mark.slow
 def test_cli_validate_and_identify(tmp_path):
     out = tmp_path / "val"
     assert cli_main(["validate", "--rig", "paper", "--traces", *map(str, MAPS), "--fidelity", "reduced",

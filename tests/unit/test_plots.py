@@ -153,6 +153,7 @@ def test_every_plot_function_is_covered():
     assert public == set(_calls())
 
 
+@pytest.mark.slow
 def test_plots_leave_the_backend_and_rcparams_alone(tmp_path):
     import matplotlib
     from matplotlib.figure import Figure

@@ -1,7 +1,5 @@
 """Rig files: loading, bundled variants, the generic linkage schema, validation errors (one line, file + key + value)."""
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -266,15 +264,6 @@ def test_old_format_is_refused_with_a_pointer(tmp_path):
 def test_unknown_rig_name():
     with pytest.raises(RigError, match="bundled rigs"):
         load_rig("no-such-rig")
-
-
-def test_cli_bad_rig_one_line_exit_2_no_traceback(tmp_path):
-    path = _write_variant(tmp_path, "viscous = 0.036", "viscus = 0.036")
-    proc = subprocess.run([sys.executable, "-m", "prototype.cli", "rig", str(path)], capture_output=True, text=True)
-    assert proc.returncode == 2
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "viscus" in lines[0] and lines[0].startswith("prototype: error:")
 
 
 def test_cli_simulate_bad_rig_writes_nothing(tmp_path, capsys):

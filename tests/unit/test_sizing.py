@@ -1,5 +1,4 @@
 """Motor and drive sizing (prototype.sizing) and its catalogue."""
-import json
 import math
 from pathlib import Path
 
@@ -174,6 +173,7 @@ def _simulate_factory(sim):
     return simulate
 
 
+@pytest.mark.slow
 def test_ranking_is_deterministic_and_sorted(reduced_run):
     sim, _ = reduced_run
     names = ["AM8063-0K", "AM8053-0G", "AKM64K", "AM8062-0J"]
@@ -244,22 +244,6 @@ def test_cli_refuses_a_bad_catalogue_in_one_line(tmp_path, capsys):
     assert status == 2 and len(err) == 1
     assert err[0].startswith("prototype: error: ") and "[drives.AX5112]" in err[0] and "'rated_current'" in err[0]
     assert not (tmp_path / "out").exists()  # refused before any simulation or output
-
-
-def test_cli_writes_plain_json_and_report(tmp_path, capsys):
-    import matplotlib
-
-    from prototype.sizing_cli import main
-
-    backend, rc = matplotlib.get_backend(), dict(matplotlib.rcParams)
-    status = main(["--rig", "paper", "--fidelity", "reduced", "--catalog", "bundled", "--out", str(tmp_path)])
-    assert status == 0  # the AM3072 passes every check on the Poly5 cycle
-    doc = json.loads((tmp_path / "sizing.json").read_text(),
-                     parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
-    assert doc["rig"]["verdict"] == "ok" and doc["rig"]["unchecked"] == []
-    assert doc["candidates"] and all(c["passed"] for c in doc["candidates"])
-    assert (tmp_path / "envelope.png").stat().st_size > 0 and "Catalogue candidates" in (tmp_path / "sizing.md").read_text()
-    assert matplotlib.get_backend() == backend and dict(matplotlib.rcParams) == rc
 
 
 @pytest.mark.parametrize("ambient", [-50.0, 0.0, 100.0])

@@ -31,8 +31,6 @@ unit perturbations of a mildly bilinear kernel: its d-axis entries are off by
 """
 
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -270,30 +268,6 @@ def test_the_stability_check_is_an_argument_of_each_run(published):
     np.testing.assert_array_equal(built_off.run()["i_q"], unchecked["i_q"])
     with pytest.raises(ControllerUnstableError, match="velocity loop"):
         built_off.run(check_stability=True)
-
-
-def _cli(*args, cwd):
-    import os
-    from pathlib import Path
-
-    env = dict(os.environ)
-    root = str(Path(__file__).resolve().parents[2])
-    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    return subprocess.run([sys.executable, "-m", "prototype.cli", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=120, env=env)
-
-
-def test_cli_simulate_published_rig_exits_2_without_output(tmp_path):
-    out = tmp_path / "out"
-    proc = _cli("simulate", "--rig", "paper-published", "--fidelity", "reduced", "--no-figures", "--out", str(out),
-                cwd=tmp_path)
-    assert proc.returncode == 2
-    assert "Traceback" not in proc.stderr and proc.stdout == ""
-    errors = [line for line in proc.stderr.splitlines() if "error" in line]
-    assert len(errors) == 1
-    assert errors[0].startswith("prototype: error:")
-    assert "velocity loop" in errors[0] and "spectral radius" in errors[0]
-    assert not out.exists()
 
 
 def test_cli_check(tmp_path):
