@@ -307,7 +307,8 @@ def test_limit_breach_writes_outputs_then_names_every_breached_limit(tmp_path, c
     assert (out / "timeseries.csv").exists()
     assert s["limits_ok"] is False
     v = {x["limit"]: x for x in s["limit_violations"]}
-    # 4.83 deg at 1000 rpm against the paper rig's 0.5 deg (issue #10, measured there and here)
+    # 4.83 deg at 1000 rpm against the paper rig's 0.5 deg (issue #10, measured there with this very command and
+    # here; the reduced model, so the figure is that of tests/unit/test_limitcheck.py::test_the_issue_case_1000_rpm)
     assert v["tracking_error"]["value"] == pytest.approx(4.83, abs=0.01)
     assert v["tracking_error"]["allowed"] == 0.5 and v["tracking_error"]["unit"] == "deg"
     assert 0.0 <= v["tracking_error"]["time_s"] < s["cycle_time_s"]

@@ -357,9 +357,10 @@ def test_committed_set_identification(ident9):
             assert abs(v / true - 1.0) < 0.015, (v, true)
         else:
             assert abs(v - true) < 3.0 * s, (name, v, true, s)
-    # the fit reaches the noise: i_q residual close to the 0.03 A added (coloured, so up to 10 % either way)
+    # the fit reaches the noise: i_q residual close to the 0.03 A added (coloured, so up to 10 % either way;
+    # the noise of tests/data/make_synthetic_traces.py, the generator of the committed set)
     for run in res.runs:
-        assert run["signals"]["i_q"]["rmse_after"] == pytest.approx(0.03, rel=0.1)
+        assert run["signals"]["i_q"]["rmse_after"] == pytest.approx(mk.NOISE["i_q"], rel=0.1)
         assert run["signals"]["i_q"]["rmse_after"] < 0.5 * run["signals"]["i_q"]["rmse_before"]
         # the angle's quantisation is the floor of the tracking error's weight
         floor = math.radians(TRUTH["encoder_step_deg"]) / math.sqrt(12.0)
@@ -535,4 +536,5 @@ def test_identification_on_the_multibody_model():
     assert res.fidelity == "multibody" and res.success
     # the other eight parameters stay at their (wrong, +-20 %) start values, so P_li absorbs part of their
     # losses: only a range here, the truth 23.2 W (truth.json) +-50 %, which holds the start value 29 W
-    assert 11.6 < res.value("P_li") < 34.8 and res.std_error("P_li") > 0
+    true = TRUTH["true_values"][idf.resolve_parameter("P_li")]
+    assert 0.5 * true < res.value("P_li") < 1.5 * true and res.std_error("P_li") > 0

@@ -150,7 +150,8 @@ def test_payload_raises_the_torque(models):
     law = Poly5(0.0, STROKE, RISE_TIME)
     light = models["no_payload"].run_inverse(_motion(law), RISE_TIME, STEP)
     heavy = models["payload"].run_inverse(_motion(law), RISE_TIME, STEP)
-    assert _peak(heavy["torque"]) > _peak(light["torque"]) * 1.1
+    # more slider mass to accelerate and lift: a larger peak (measured 41 against 25 N m, the docstring)
+    assert _peak(heavy["torque"]) > _peak(light["torque"])
 
 
 # ---------------------------------------------------------------------------

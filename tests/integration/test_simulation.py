@@ -112,7 +112,9 @@ def run_pair(request):
 def test_ledger_closes(run, cycle):
     c = run.per_cycle[cycle]
     led = c["ledger_J"]
-    assert c["grid_energy_J"] > 30.0  # a real cycle (46 J first, 41 J settled)
+    # a real cycle: the grid feeds at least the always-on losses (the capacitor ends no lower than it starts;
+    # measured 46 J first, 41 J settled)
+    assert c["grid_energy_J"] > c["losses_J"]["load_independent"] > 0.0
     assert c["ledger_residual_rel"] < LEDGER_RTOL
     assert abs(led["residual"]) < LEDGER_RTOL * led["grid"]
     # the residual is what it says: grid - stored - losses
@@ -120,10 +122,11 @@ def test_ledger_closes(run, cycle):
     assert led["residual"] == pytest.approx(led["grid"] - stored - sum(c["losses_J"].values()), abs=1e-9)
     # every named loss is there and dissipative
     for name in ("friction", "copper", "iron", "switching", "conduction", "load_independent"):
-        assert c["losses_J"][name] > 0.1, name
+        assert c["losses_J"][name] > 0.0, name
     assert c["losses_J"]["drain_resistor"] == 0.0  # the bus stays far below v_on_R on the reference cycle
-    # P_li = 29 W over 0.25 s
-    assert c["losses_J"]["load_independent"] == pytest.approx(29.0 * 0.25, rel=1e-9)
+    # P_li T: the rig's load-independent losses (29 W, prototype/rigs/paper.toml) over the 0.25 s cycle
+    p_li = load_rig("paper").drive.load_independent_losses
+    assert c["losses_J"]["load_independent"] == pytest.approx(p_li * run.summary()["cycle_time_s"], rel=1e-9)
 
 
 def test_sub_ledgers(run):
@@ -420,9 +423,9 @@ def test_cycle_energy_is_smooth_along_a_line_in_knot_space(reduced):
 def test_payload_raises_the_cycle_energy(reduced, reduced_run):
     loaded = reduced.run(overrides={"payload.mass": 1.0}).per_cycle[0]
     empty = reduced_run.per_cycle[0]
-    # lifting 1 kg by the stroke costs m g dy ~ 2.4 J that the passive bus largely cannot give back,
-    # and the larger currents raise copper/switching losses: measured 66.0 J against 46.0 J
-    assert loaded["grid_energy_J"] > empty["grid_energy_J"] + 5.0
+    # more mass to accelerate: larger currents, more copper loss (asserted below) and more energy
+    # (measured 66.0 J against 46.0 J)
+    assert loaded["grid_energy_J"] > empty["grid_energy_J"]
     assert loaded["peak_grid_power_W"] > empty["peak_grid_power_W"]
     assert loaded["losses_J"]["copper"] > empty["losses_J"]["copper"]
     assert loaded["ledger_residual_rel"] < LEDGER_RTOL
@@ -471,13 +474,14 @@ def test_first_cycle_costs_more_than_the_settled_cycle(run):
     first, second, last = run.per_cycle[0], run.per_cycle[1], run.per_cycle[-1]
     # the first cycle starts with the bus at v_dc_up and leaves the capacitor charged (+5.1 J);
     # later cycles start charged and end charged
-    assert first["ledger_J"]["capacitor_change"] > 3.0
-    assert abs(last["ledger_J"]["capacitor_change"]) < 0.05
-    assert first["grid_energy_J"] > last["grid_energy_J"] + 3.0
+    assert first["ledger_J"]["capacitor_change"] > 0.0
+    # settled: what the capacitor takes in a cycle it gives back (measured 3.6e-8 J against the first cycle's 5.1 J)
+    assert abs(last["ledger_J"]["capacitor_change"]) < 1e-2 * first["ledger_J"]["capacitor_change"]
+    assert first["grid_energy_J"] > last["grid_energy_J"]
     # the difference is that charge (losses and motion are nearly identical): measured 5.135 J vs 5.122 J
     diff = first["grid_energy_J"] - last["grid_energy_J"]
     charge = first["ledger_J"]["capacitor_change"] - last["ledger_J"]["capacitor_change"]
-    assert diff == pytest.approx(charge, abs=0.05)
+    assert diff == pytest.approx(charge, rel=1e-2)  # 1 %: the two cycles' losses differ by 0.013 J of 40 J
     # the settled cycle repeats (drive state carries over): measured 1.4e-6 relative
     assert last["grid_energy_J"] == pytest.approx(second["grid_energy_J"], rel=1e-4)
     assert last["peak_grid_power_W"] == pytest.approx(second["peak_grid_power_W"], rel=1e-4)

@@ -370,9 +370,9 @@ def test_paper_rig_meshes_are_valid(part: str) -> None:
 def test_paper_crank_inertia_about_pivot() -> None:
     props = cad.mass_properties(PAPER_RIG / "crank.stl", mass=0.54)
     jz = props.inertia_about_axis((0, 0, 0), (0, 0, 1))
-    assert jz == pytest.approx(4.39e-3, rel=0.05)
+    assert jz == pytest.approx(4.39e-3, rel=0.05)  # the paper's J_cO (prototype/rigs/paper-published.toml)
     assert abs(props.center_of_mass_m[0]) < 1e-9  # CoG on the y axis
-    assert 0.0 < props.center_of_mass_m[1] < 0.138
+    assert 0.0 < props.center_of_mass_m[1] < 0.138  # between the pivot and the pin (crank length c = 0.138 m)
     assert cad.check_inertia("crank J_cO", 0.54, 4.39e-3, 0.2, mesh_value_kg_m2=jz) == []
 
 

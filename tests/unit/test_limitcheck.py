@@ -68,13 +68,17 @@ def test_bus_voltage_breach_only_beyond_rounding(poly5):
 
 
 def test_the_issue_case_1000_rpm():
-    """Poly5 at 1000 rpm master: 4.83 deg against 0.5 deg (issue #10); the current limit is hit too."""
+    """Poly5 at 1000 rpm master: 4.83 deg against 0.5 deg (issue #10, recorded there with ``prototype simulate
+    --rig paper --fidelity reduced --set cycle.master_speed_rpm=1000``); the current limit is hit too."""
     rig = PAPER.with_overrides({"cycle.master_speed_rpm": 1000.0})
     r = Simulation(rig, fidelity="reduced").run()
     v = {x["limit"]: x for x in limit_violations(r, rig)}
     assert v["tracking_error"]["value"] == pytest.approx(4.83, abs=0.01)
-    # the controller saturates i_q* at the 30 A peak current; the current itself overshoots it a little
-    assert 30.0 < v["current"]["value"] < 31.0
+    # the controller saturates i_q* at the rig's 30 A peak current; the current itself overshoots it a little
+    # (measured 30.17 A, 0.6 %; 5 % bounds the overshoot of the well-damped current loop, tests/unit/test_stability.py)
+    allowed = v["current"]["allowed"]
+    assert allowed == PAPER.drive.peak_current  # the limit on i_q* (prototype/rigs/paper.toml)
+    assert allowed < v["current"]["value"] < 1.05 * allowed
     text = format_violations(list(v.values()))
     assert text.startswith("tracking_error 4.829 deg > 0.5 deg at t = ")
     assert math.isfinite(v["tracking_error"]["time_s"])

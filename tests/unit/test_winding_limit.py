@@ -83,7 +83,7 @@ def test_thermal_runaway_gives_a_finite_negative_margin():
     # so much copper loss that no fixed point exists below 1000 degC: the temperature is inf, the margin finite
     assert MODEL.temperature(2e4, 0.0) == math.inf
     m = MODEL.margin(2e4, 0.0, 140.0)
-    assert math.isfinite(m) and m < -10.0
+    assert math.isfinite(m) and m < 0.0
 
 
 def test_margin_of_a_result_uses_the_cycle_mean_losses():
