@@ -118,7 +118,9 @@ def test_energy_optimisation_decreases_grid_energy_and_meets_the_limits(energy_r
     e0 = res.initial["grid_energy_J"]
     e1 = res.optimal["grid_energy_J"]
     assert res.initial["fidelity"] == res.optimal["fidelity"] == "multibody"
-    assert e0 == pytest.approx(45.99, abs=0.02)  # the Poly5 reference cycle
+    # the Poly5 reference cycle: a plain multibody run of the rig's cycle (45.99 J, README; recorded in
+    # tests/data/reference_summaries.json, "paper/multibody")
+    assert e0 == pytest.approx(Simulation("paper", fidelity="multibody").run().per_cycle[0]["grid_energy_J"], abs=0.02)
     assert e1 < 0.97 * e0
     assert res.fun == pytest.approx(e1, rel=1e-12)
     # limits, checked on the verification run itself
@@ -129,7 +131,10 @@ def test_energy_optimisation_decreases_grid_energy_and_meets_the_limits(energy_r
     assert np.abs(r["omega_ref"]).max() <= lim.speed * (1 + FEASIBILITY_TOL)
     assert np.abs(r["alpha_ref"]).max() <= lim.acceleration * (1 + FEASIBILITY_TOL)
     assert res.feasible and res.max_constraint_violation <= FEASIBILITY_TOL
-    assert lim.torque == pytest.approx(34.51, abs=0.01)  # peak |tau_m| of Poly5 (reduced)
+    # the default torque limit: the peak |tau_m| of Poly5 on the reduced model (docs/physics.md section 6; 34.51 N m,
+    # tests/data/reference_summaries.json, "paper/reduced")
+    assert lim.torque == pytest.approx(Simulation("paper", fidelity="reduced").run().summary()["peak_motor_torque_Nm"],
+                                       abs=0.01)
     # bookkeeping
     stages = {h["stage"] for h in res.history}
     assert stages == {"optimize", "verify", "polish"}
