@@ -365,8 +365,11 @@ def test_set_is_applied_and_validated_like_the_rig_file(tmp_path, capsys):
                      "payload.mass=1", "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["payload_kg"] == 1.0
-    # the case: 2e-5 F with 1 kg reached 1183 V; now the bus stays below the chopper level
-    assert s["max_dc_bus_voltage_V"] <= 890.0 * (1 + 1e-9)
+    # the case: 2e-5 F with 1 kg reached 1183 V; now the bus stays below the chopper level (890 V,
+    # prototype/rigs/paper.toml; 1e-9: rounding of the level the chopper clamps the bus to)
+    from prototype.rig import load_rig
+
+    assert s["max_dc_bus_voltage_V"] <= load_rig("paper").drive.chopper_on_voltage * (1 + 1e-9)
     assert cli.parse_set("drive.capacitance=1e-3") == ("drive.capacitance", 1e-3)
     assert cli.parse_set("drive.active_front_end=true") == ("drive.active_front_end", True)
     assert cli.parse_set("limits.tracking_error_deg = 0.3") == ("limits.tracking_error_deg", 0.3)

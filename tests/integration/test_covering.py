@@ -11,6 +11,7 @@ from prototype.rig import load_rig
 from prototype.simulation import Simulation
 
 
+@pytest.mark.slow
 def test_rounded_cover_matches_tables_built_for_the_cam():
     """A 120 deg rise on a simulation built for the 100 deg cycle: covering() rounds the range outward to
     0.05 rad and takes the tables from the cache for the next cams that creep past it; the energy agrees with a

@@ -284,8 +284,10 @@ def test_machine_problem_variables_and_outputs():
 
     prob = MachineProblem("two-axis", phases=True, laws=False, cost="energy")
     try:
-        assert prob.x0.tolist() == [0.0, 375.0 / PHASE_SCALE_DEG]
-        assert prob.lower.tolist() == [-0.6, 2.55] and prob.upper.tolist() == [0.6, 4.95]
+        axes = load_machine("two-axis").axes  # phases and their windows: prototype/machines/two-axis.toml
+        assert prob.x0.tolist() == [a.phase_deg / PHASE_SCALE_DEG for a in axes]
+        assert prob.lower.tolist() == [a.window_deg[0] / PHASE_SCALE_DEG for a in axes]
+        assert prob.upper.tolist() == [a.window_deg[1] / PHASE_SCALE_DEG for a in axes]
         m = prob.machine_at([0.1, 4.0])
         assert [a.phase_deg for a in m.axes] == pytest.approx([10.0, 400.0])
         ref = MachineSimulation("two-axis", fidelity="reduced").run(2)
