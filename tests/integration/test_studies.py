@@ -131,7 +131,7 @@ def test_payload_study_physics(study_all):
 def test_breakpoints_more_breakpoints_never_cost_more(study_all):
     """The optimal grid energy and peak grid power do not increase from n = 5 to n = 8 breakpoints, for cubic
     and quintic splines. Not a theorem for the quick optima (6 iterations, and the n = 5 knots are not a subset
-    of the n = 8 ones): measured margins 14 % (energy) and 27 % (peak), so the check cannot flip by rounding.
+    of the n = 8 ones): measured margins at least 14 % (energy) and 27 % (peak), so the check cannot flip by rounding.
     Every optimum beats the Poly5 law it starts from (the first column of relative changes)."""
     rows = _rows(study_all[0] / "breakpoints" / "breakpoints.csv")
     for spline in ("cubic", "quintic"):
@@ -187,7 +187,7 @@ def test_losses_terms_close_the_grid_energy(study_all):
 def test_robustness_resistance_and_friction_cost_energy(study_all):
     """At every corner of the factorial, +10 % winding resistance raises the grid energy of Poly5 and of the
     nominal optimum (the same currents dissipate more, R i^2) and so does +10 % slider viscous friction (a force
-    against the motion, v_s v^2 more dissipated); the measured effects are about +1.5 % and +2.6 %, far above
+    against the motion, v_s v^2 more dissipated); the measured effects are +2.8 to +3.9 % (R) and +2.6 to +2.7 % (v_s), far above
     the simulation's step error (6e-5, tests/integration/test_simulation.py). The nominal optimum (optimised at
     the nominal values) beats Poly5 at every corner."""
     rows = _rows(study_all[0] / "robustness" / "robustness.csv")
