@@ -307,7 +307,8 @@ def test_limit_breach_writes_outputs_then_names_every_breached_limit(tmp_path, c
     assert (out / "timeseries.csv").exists()
     assert s["limits_ok"] is False
     v = {x["limit"]: x for x in s["limit_violations"]}
-    # 4.83 deg at 1000 rpm against the paper rig's 0.5 deg (issue #10, measured there and here)
+    # 4.83 deg at 1000 rpm against the paper rig's 0.5 deg (issue #10, measured there with this very command and
+    # here; the reduced model, so the figure is that of tests/unit/test_limitcheck.py::test_the_issue_case_1000_rpm)
     assert v["tracking_error"]["value"] == pytest.approx(4.83, abs=0.01)
     assert v["tracking_error"]["allowed"] == 0.5 and v["tracking_error"]["unit"] == "deg"
     assert 0.0 <= v["tracking_error"]["time_s"] < s["cycle_time_s"]
@@ -364,8 +365,11 @@ def test_set_is_applied_and_validated_like_the_rig_file(tmp_path, capsys):
                      "payload.mass=1", "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["payload_kg"] == 1.0
-    # the issue's case: 2e-5 F with 1 kg reached 1183 V; now the bus stays below the chopper level
-    assert s["max_dc_bus_voltage_V"] <= 890.0 * (1 + 1e-9)
+    # the issue's case: 2e-5 F with 1 kg reached 1183 V; now the bus stays below the chopper level (890 V,
+    # prototype/rigs/paper.toml; 1e-9: rounding of the level the chopper clamps the bus to)
+    from prototype.rig import load_rig
+
+    assert s["max_dc_bus_voltage_V"] <= load_rig("paper").drive.chopper_on_voltage * (1 + 1e-9)
     assert cli.parse_set("drive.capacitance=1e-3") == ("drive.capacitance", 1e-3)
     assert cli.parse_set("drive.active_front_end=true") == ("drive.active_front_end", True)
     assert cli.parse_set("limits.tracking_error_deg = 0.3") == ("limits.tracking_error_deg", 0.3)
@@ -377,6 +381,7 @@ def test_set_is_applied_and_validated_like_the_rig_file(tmp_path, capsys):
 _MAIN = "import sys; from prototype.cli import main; sys.exit(main())"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("argv_of, status", [
     (lambda f, o: ["rig", str(f["bin_toml"])], 2),
     (lambda f, o: ["simulate", *R, "--step", "0", "--out", o], 2),
@@ -391,6 +396,7 @@ def test_subprocess_rows(argv_of, status, files, tmp_path):
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_broken_pipe_is_a_quiet_exit(tmp_path):
     """``prototype check paper --json | head``: the reader goes away; no BrokenPipeError traceback."""
     proc = subprocess.Popen([sys.executable, "-c", _MAIN, "check", "paper", "--json"], stdout=subprocess.PIPE,

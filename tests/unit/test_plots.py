@@ -153,6 +153,7 @@ def test_every_plot_function_is_covered():
     assert public == set(_calls())
 
 
+@pytest.mark.slow
 def test_plots_leave_the_backend_and_rcparams_alone(tmp_path):
     import matplotlib
     from matplotlib.figure import Figure
@@ -190,7 +191,7 @@ def test_no_path_no_file(tmp_path, monkeypatch):
 
 
 def test_figures_are_not_registered_with_pyplot():
-    plt = pytest.importorskip("matplotlib.pyplot")
+    import matplotlib.pyplot as plt  # a core dependency: no skip
     before = plt.get_fignums()
     plots.simulation_figures(_fake_result())
     assert plt.get_fignums() == before
