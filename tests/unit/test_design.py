@@ -62,6 +62,7 @@ def stiffness_design(tmp_path_factory):
     return result, out, rig
 
 
+@pytest.mark.slow
 def test_design_finds_the_balancing_stiffness(stiffness_design):
     """The local search's optimum is the oracle's stiffness: k* + the inertial correction (+0.70 % at 20 rpm).
 
@@ -83,6 +84,7 @@ def test_design_finds_the_balancing_stiffness(stiffness_design):
     assert result.best.cost < result.original.cost
 
 
+@pytest.mark.slow
 def test_best_rig_file_loads_to_the_best_design(stiffness_design):
     result, out, _ = stiffness_design
     best = load_rig(out / "best_rig.toml")
@@ -110,6 +112,7 @@ def _trace(result):
     return [(e.stage, e.values, e.status, e.cost) for e in result.evaluations]
 
 
+@pytest.mark.slow
 def test_global_design_is_deterministic_and_resumes(tmp_path):
     """The same seed gives the same designs and costs; another seed another design of experiments; a run
     interrupted after its design of experiments resumes from the store to the same result, running only the
