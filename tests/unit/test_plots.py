@@ -90,6 +90,9 @@ def _calls():
                                                                       _path(out, "compare"), "t"), ["compare"]),
         "optimize_figures": (lambda out: plots.optimize_figures(poly5, cyc, r0, r1, out),
                              ["optimize_law", "optimize_grid_power"]),
+        "result_figure": (lambda out: plots.result_figure(r0, _path(out, "result")), ["result"]),
+        "optimum_figure": (lambda out: plots.optimum_figure(poly5, cyc, r0, r1, None, _path(out, "optimum")),
+                           ["optimum"]),
         "trace_overlay_figure": (lambda out: plots.trace_overlay_figure([panel], _path(out, "overlay"), "t",
                                                                         before=[panel]), ["overlay"]),
         "residual_figure": (lambda out: plots.residual_figure(
