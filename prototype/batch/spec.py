@@ -17,12 +17,14 @@ from typing import Any, Mapping, Sequence
 
 from ..defaults import FIDELITIES, FIDELITY, STEP_S, SUBSTEPS
 from ..errors import PrototypeError, RigError
+from ..optimize.request import DEFAULTS as _OPTIMIZER_DEFAULTS
 from ..schema import _f, check_keys, check_section, check_value, field_of
 from ..tomlfile import load_toml
 
-#: arguments of :func:`prototype.optimize.optimize` a request may give, with their defaults
-OPTIMIZE_DEFAULTS = {"cost": "energy", "spline": "cubic", "breakpoints": 10, "fidelity": "reduced", "starts": 1,
-                     "limits": None, "verify": True, "seed": 0, "gradients": "exact"}
+#: arguments of :func:`prototype.optimize.optimize` a request may give, with their defaults (those of
+#: prototype.optimize.OptimizeRequest; the keys filled in every request, and so in its case key)
+OPTIMIZE_DEFAULTS = {k: _OPTIMIZER_DEFAULTS[k] for k in ("cost", "spline", "breakpoints", "fidelity", "starts", "limits",
+                                                         "verify", "seed", "gradients")}
 OPTIMIZE_EXTRA = ("cycle", "max_iterations", "polish_iterations", "ftol", "report_cycles")
 
 
@@ -542,12 +544,10 @@ def normalize_request(request: Mapping | None, where="optimize") -> dict:
         out["limits"] = dict(out["limits"])
     if "ftol" in out and not (_is_number(out["ftol"]) and math.isfinite(out["ftol"]) and out["ftol"] > 0):
         raise BatchError(f"{where}: key 'ftol' = {out['ftol']!r}: must be a number > 0")
-    from ..optimize import check_settings  # the optimiser's own checks, now rather than in the worker
+    from ..optimize import OptimizeRequest  # the optimiser's own checks, now rather than in the worker
 
     try:
-        check_settings(out["cost"], out["spline"], out["breakpoints"], out["fidelity"], out["starts"],
-                       out.get("cycle", 0), out.get("polish_iterations", 3), out.get("max_iterations", 100),
-                       out["gradients"])
+        OptimizeRequest(**out)
     except PrototypeError as exc:
         raise BatchError(f"{where}: {exc}") from None
     return out

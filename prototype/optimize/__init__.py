@@ -105,32 +105,59 @@ feasible point found (``success=False``). If no evaluated point is feasible
 (and so the Poly5 start violates the limits too), :class:`InfeasibleLimitsError`
 is raised; its ``result`` holds the report.
 
-Modules: :mod:`.problem` (the SLSQP problem), :mod:`.tangent` (the compiled
-tangent-linear kernel), :mod:`.gradients` (tangent runs, output Jacobians),
-:mod:`.solve` (:func:`optimize`), :mod:`.pareto` (the energy / peak-power
-front), :mod:`.search` (multi-start global search).
+The driver
+----------
+``optimize(rig, **options)`` makes an :class:`OptimizeRequest` (every option, validated once; its field
+defaults are the optimiser's defaults, :data:`DEFAULTS`) and runs the stages of
+:func:`run_optimization`: reference -> starts -> solve -> check -> polish -> verify -> report
+(:mod:`.solve`), each a small function returning a small frozen dataclass.
+
+Modules: :mod:`.request` (the request, its defaults and checks), :mod:`.problem` (the SLSQP problem),
+:mod:`.tangent` (the compiled tangent-linear kernel), :mod:`.gradients` (tangent runs, output Jacobians),
+:mod:`.solve` (the stages, :func:`optimize`), :mod:`.report` (the result, its summary), :mod:`.pareto`
+(the energy / peak-power front), :mod:`.search` (multi-start global search).
+
+Importing the package is light (the request and :data:`DEFAULTS`, for the command line and the batch
+engine); the solver's names load on first use.
 """
 from __future__ import annotations
 
-from .problem import (
-    ACTIVE_TOL,
-    FAILED_MARGIN,
-    FAILED_OBJECTIVE,
-    FD_STEP,
-    FEASIBILITY_TOL,
-    FIDELITIES,
-    FIRST_STEP_REDUCTION,
+import importlib
+
+from .request import (
+    DEFAULTS,
     GRADIENTS,
     MAX_BREAKPOINTS,
-    PERTURBATION,
-    PERTURBATION_MODES,
-    CamProblem,
     OptimizationError,
+    OptimizeRequest,
     check_settings,
 )
-from .solve import CamOptimizeResult, build_problem, optimize, summary_dict
+from ..defaults import FIDELITIES
 
-__all__ = ["optimize", "build_problem", "CamProblem", "CamOptimizeResult", "OptimizationError", "summary_dict",
-           "check_settings", "FD_STEP", "FEASIBILITY_TOL", "MAX_BREAKPOINTS", "GRADIENTS", "ACTIVE_TOL",
-           "FAILED_MARGIN", "FAILED_OBJECTIVE", "FIDELITIES", "FIRST_STEP_REDUCTION", "PERTURBATION",
-           "PERTURBATION_MODES"]
+#: names loaded on first use, by module (they import numba, SciPy's optimisers and the simulation)
+_LAZY = {
+    ".problem": ("ACTIVE_TOL", "FAILED_MARGIN", "FAILED_OBJECTIVE", "FD_STEP", "FEASIBILITY_TOL",
+                 "FIRST_STEP_REDUCTION", "CamProblem"),
+    ".solve": ("PERTURBATION", "PERTURBATION_MODES", "build_problem", "optimize", "run_optimization"),
+    ".report": ("CamOptimizeResult", "summary_dict"),
+}
+_WHERE = {name: module for module, names in _LAZY.items() for name in names}
+
+
+def __getattr__(name):
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE))
+
+
+__all__ = ["optimize", "run_optimization", "OptimizeRequest", "DEFAULTS", "build_problem", "CamProblem",
+           "CamOptimizeResult", "OptimizationError", "summary_dict", "check_settings", "FD_STEP", "FEASIBILITY_TOL",
+           "MAX_BREAKPOINTS", "GRADIENTS", "ACTIVE_TOL", "FAILED_MARGIN", "FAILED_OBJECTIVE", "FIDELITIES",
+           "FIRST_STEP_REDUCTION", "PERTURBATION", "PERTURBATION_MODES"]

@@ -17,7 +17,7 @@ __all__ = ["worker_pool", "check_workers"]
 
 def check_workers(workers):
     """``workers`` as an int >= 1 (an :class:`prototype.optimize.OptimizationError` otherwise)."""
-    from .problem import OptimizationError
+    from .request import OptimizationError
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise OptimizationError(f"workers {workers!r}: must be an integer >= 1")

@@ -48,9 +48,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..costs import DEFAULT_STEP, Limits
+from ..costs import Limits
 from ..progress import LINE
-from .problem import FEASIBILITY_TOL, OptimizationError, margin_vector
+from .problem import FEASIBILITY_TOL, margin_vector
+from .request import DEFAULTS, OptimizationError
 
 log = logging.getLogger(__name__)
 
@@ -298,8 +299,9 @@ def _chain(task):
 # --------------------------------------------------------------------------- the driver
 
 
-def pareto_front(rig="paper", points=10, spline="cubic", breakpoints=10, *, limits=None, workers=1, peak_starts=3,
-                 seed=0, max_iterations=100, ftol=1e-7, rounds=2, step=DEFAULT_STEP, substeps=2, progress=False):
+def pareto_front(rig="paper", points=10, spline=DEFAULTS["spline"], breakpoints=DEFAULTS["breakpoints"], *, limits=None,
+                 workers=1, peak_starts=3, seed=DEFAULTS["seed"], max_iterations=DEFAULTS["max_iterations"],
+                 ftol=DEFAULTS["ftol"], rounds=2, step=DEFAULTS["step"], substeps=DEFAULTS["substeps"], progress=False):
     """The energy / peak-power Pareto front of a rig's cam (see the module docstring).
 
     Parameters
@@ -330,7 +332,7 @@ def pareto_front(rig="paper", points=10, spline="cubic", breakpoints=10, *, limi
     from ..rig import load_rig
     from ..simulation import cam_from_rig
     from .parallel import check_workers, worker_pool
-    from .problem import MAX_BREAKPOINTS, check_settings
+    from .request import MAX_BREAKPOINTS, check_settings
 
     clock = time.perf_counter()
     if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or not 2 <= points <= 100:

@@ -4,8 +4,9 @@
 outputs ``[cost, window peaks, window maxima of |tau_m| and |eps|]``, the
 Jacobian of the outputs (exact, :mod:`prototype.optimize.gradients`, or by
 central differences), the limit margins, and runs SLSQP
-(:meth:`CamProblem.solve`). The settings checks and the multi-start points
-live here too.
+(:meth:`CamProblem.solve`). The checks of the settings are in
+:mod:`prototype.optimize.request`, the multi-start points in
+:mod:`prototype.optimize.solve`.
 """
 from __future__ import annotations
 
@@ -17,22 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
-from ..costs import (
-    Cost,
-    InfeasibleLimitsError,
-    Limits,
-    _window_index,
-    _window_labels,
-    cam_windows,
-    get_cost,
-    kinematic_lower_bounds,
-    reference_torque,
-    window_max,
-)
-from ..errors import LawError, PrototypeError, RigError, SimulationError
-from ..motion.laws import spline_degree
+from ..costs import Cost, Limits, _window_index, _window_labels, cam_windows, reference_torque, window_max
+from ..errors import LawError, RigError, SimulationError
 from ..progress import step
 from .gradients import output_jacobian, reference_torque_jacobian
+from .request import GRADIENTS, OptimizationError
 
 log = logging.getLogger(__name__)
 
@@ -48,29 +38,10 @@ CORRECTION_MARGIN = 2e-5
 ACTIVE_TOL = 1e-3
 #: relative cost reduction that SLSQP's first step (identity Hessian) is scaled to predict
 FIRST_STEP_REDUCTION = 0.02
-#: multi-start perturbation amplitude (fraction of the stroke) and number of sine modes
-PERTURBATION = 0.03
-PERTURBATION_MODES = 3
 #: a point whose simulation failed gets the objective + FAILED_OBJECTIVE (times the scale) and all its
 #: simulated margins -FAILED_MARGIN, so that SLSQP's line search (an L1 merit function) backs off
 FAILED_OBJECTIVE = 10.0
 FAILED_MARGIN = 10.0
-
-FIDELITIES = ("multibody", "reduced")
-#: how the optimiser gets the derivatives of the simulated outputs
-GRADIENTS = ("exact", "finite-difference")
-#: most subintervals per free segment. Each gradient costs 2 x (free knots) simulations, 4 (n - 3) for
-#: the two free segments of the reference cycle (n = 50: 188 runs, about 1.5 s per SLSQP iteration on
-#: the reduced model here; n = 500 took 175 s for one iteration and grew past 1 GB of evaluation
-#: records), and at n = 50 a subinterval of the reference rise (0.12 s) is 2.4 ms, 19 simulation steps:
-#: finer laws have features shorter than the cascade's response time, and the constraint windows (one
-#: per subinterval) would be sampled by a handful of steps
-MAX_BREAKPOINTS = 50
-#: fewest simulation steps per spline subinterval (the window maxima of the constraints need samples)
-MIN_STEPS_PER_SUBINTERVAL = 8
-#: memory of one recorded evaluation [bytes]: a fixed part and a part per free knot (the knots in the
-#: history and the cache key, the per-window outputs); measured 160 bytes per knot on the reference rig
-EVALUATION_BYTES = (2000, 200)
 
 
 def single_threaded_blas():
@@ -88,10 +59,6 @@ def single_threaded_blas():
 
         return contextlib.nullcontext()
     return threadpool_limits(limits=1, user_api="blas")
-
-
-class OptimizationError(PrototypeError):
-    """Invalid optimisation settings (breakpoints, starts, fidelity ...)."""
 
 
 # --------------------------------------------------------------------------- outputs of one law
@@ -747,97 +714,6 @@ def _stroke(cam):
     h = [abs(seg.law.q_end - seg.law.q_start) for seg in cam.segments if seg.free]
     h = max(h) if h else 0.0
     return h if h > 0 else 1.0
-
-
-def _start_points(cam, x0, starts, seed, stroke):
-    """Start 0: the Poly5 knots; start k: plus a smooth deterministic perturbation."""
-    rng = np.random.default_rng(seed)
-    points = [np.asarray(x0, dtype=float)]
-    for _ in range(1, starts):
-        parts = []
-        for seg in cam.segments:
-            law = seg.law
-            if not (seg.free and hasattr(law, "n_free")):
-                continue
-            s = np.arange(2, law.n - 1) / law.n  # normalised breakpoints of q_2 .. q_(n-2)
-            c = rng.standard_normal(PERTURBATION_MODES)
-            modes = np.arange(1, PERTURBATION_MODES + 1)
-            shape = (c[:, None] * np.sin(np.pi * modes[:, None] * s[None, :]) / modes[:, None]).sum(axis=0)
-            parts.append(PERTURBATION * stroke * shape)
-        points.append(points[0] + np.concatenate(parts))
-    return points
-
-
-def check_settings(cost, spline, breakpoints, fidelity, starts, cycle, polish_iterations, maxiter, gradients="exact"):
-    """Check the optimiser's settings (the batch engine calls this when it reads a batch file).
-
-    Returns the cost object and the spline degree; raises :class:`OptimizationError` (or
-    ``CostError``, ``LawError``) naming the setting and what is allowed.
-    """
-    cost = get_cost(cost)
-    degree = spline_degree(spline)
-    if isinstance(breakpoints, bool) or not isinstance(breakpoints, (int, np.integer)):
-        raise OptimizationError(f"breakpoints {breakpoints!r}: must be an integer > 3")
-    if breakpoints <= 3:
-        raise OptimizationError(
-            f"breakpoints n={breakpoints}: need n > 3 subintervals (q_1 and q_(n-1) are fixed by the end "
-            "conditions; the free knots are q_2 .. q_(n-2))"
-        )
-    if breakpoints > MAX_BREAKPOINTS:
-        raise OptimizationError(
-            f"breakpoints n={breakpoints}: at most {MAX_BREAKPOINTS} subintervals per free segment (each gradient "
-            f"costs 4 (n - 3) simulations on the reference cycle, and finer laws have features shorter than the "
-            "controller can follow; the optimum has converged long before)"
-        )
-    if fidelity not in FIDELITIES:
-        raise OptimizationError(f"fidelity {fidelity!r} unknown; allowed: {', '.join(FIDELITIES)}")
-    if gradients not in GRADIENTS:
-        raise OptimizationError(f"gradients {gradients!r} unknown; allowed: {', '.join(GRADIENTS)}")
-    for name, v, lo in (("starts", starts, 1), ("cycle", cycle, 0), ("polish_iterations", polish_iterations, 0),
-                        ("max_iterations", maxiter, 1)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-            shown = int(v) if isinstance(v, (int, np.integer)) and not isinstance(v, bool) else repr(v)
-            raise OptimizationError(f"{name} {shown}: must be an integer >= {lo}")
-    return cost, degree
-
-
-def _check_size(cam, step, starts, max_iterations, polish_iterations):
-    """Refuse subintervals shorter than MIN_STEPS_PER_SUBINTERVAL steps, and runs whose records would not fit."""
-    from ..guards import MAX_RUN_BYTES, format_bytes
-
-    for i, seg in enumerate(cam.segments):
-        law = seg.law
-        if seg.free and hasattr(law, "n_free"):
-            steps = law.duration / law.n / step
-            if steps < MIN_STEPS_PER_SUBINTERVAL:
-                raise OptimizationError(
-                    f"breakpoints n={law.n}: a subinterval of segment {i} ({law.duration:.4g} s) is {steps:.3g} "
-                    f"simulation steps of {step:g} s; at least {MIN_STEPS_PER_SUBINTERVAL} are needed (fewer "
-                    "breakpoints, or a slower master speed)"
-                )
-    n = cam.n_free
-    per_iteration = 2 * n + 3  # a central-difference gradient and a few line-search points
-    evaluations = (starts * (max_iterations + 2) + polish_iterations + 1) * per_iteration
-    need = evaluations * (EVALUATION_BYTES[0] + EVALUATION_BYTES[1] * n)
-    if need > MAX_RUN_BYTES:
-        raise OptimizationError(
-            f"{starts} start(s) x {max_iterations} iterations over {n} free knots: up to {evaluations:.3g} "
-            f"evaluations, whose records would need about {format_bytes(need)} (limit {format_bytes(MAX_RUN_BYTES)}); "
-            "use fewer starts, iterations or breakpoints"
-        )
-
-
-def _check_kinematic_feasibility(cam, limits: Limits):
-    bounds = kinematic_lower_bounds(cam)
-    units = {"speed": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3"}
-    why = {"speed": "the mean speed h/T", "acceleration": "4 h/T^2 (bang-bang acceleration)",
-           "jerk": "32 h/T^3 (bang-bang jerk)"}
-    for kind, lim in limits.kinematic.items():
-        if lim < bounds[kind]:
-            raise InfeasibleLimitsError(
-                f"infeasible limits: {kind} limit {lim:.6g} {units[kind]} is below {why[kind]} = "
-                f"{bounds[kind]:.6g} {units[kind]} of a free segment; no motion law can meet it"
-            )
 
 
 def _summaries_margins(result, limits: Limits, edges, cycles, kin_margins):

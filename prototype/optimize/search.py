@@ -38,9 +38,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..costs import DEFAULT_STEP, Limits
+from ..costs import Limits
 from ..progress import LINE
-from .problem import OptimizationError
+from .request import DEFAULTS, OptimizationError
 
 log = logging.getLogger(__name__)
 
@@ -190,9 +190,10 @@ def cluster_optima(runs, cost_rtol):
     return optima
 
 
-def global_search(rig="paper", cost="peak_power", starts=20, seed=0, spline="cubic", breakpoints=10, *, limits=None,
-                  workers=1, amplitude=0.1, cost_rtol=0.01, max_iterations=100, ftol=1e-7, verify=True,
-                  step=DEFAULT_STEP, substeps=2, progress=False):
+def global_search(rig="paper", cost="peak_power", starts=20, seed=DEFAULTS["seed"], spline=DEFAULTS["spline"],
+                  breakpoints=DEFAULTS["breakpoints"], *, limits=None, workers=1, amplitude=0.1, cost_rtol=0.01,
+                  max_iterations=DEFAULTS["max_iterations"], ftol=DEFAULTS["ftol"], verify=DEFAULTS["verify"],
+                  step=DEFAULTS["step"], substeps=DEFAULTS["substeps"], progress=False):
     """Seeded multi-start SLSQP and the statistics of its local optima (see the module docstring).
 
     Parameters
@@ -229,7 +230,8 @@ def global_search(rig="paper", cost="peak_power", starts=20, seed=0, spline="cub
     from ..rig import load_rig
     from ..simulation import Simulation, cam_from_rig
     from .parallel import check_workers, worker_pool
-    from .problem import _stroke, check_settings
+    from .problem import _stroke
+    from .request import check_settings
 
     clock = time.perf_counter()
     cost_obj, degree = check_settings(cost, spline, breakpoints, "reduced", starts, 0, 0, max_iterations)

@@ -1,39 +1,455 @@
-"""The optimisation driver: :func:`optimize`, its result and its summary (see the package docstring)."""
+"""The optimisation driver: :func:`optimize`, a short chain of named stages (see the package docstring).
+
+``optimize(rig, **options)`` makes an :class:`~prototype.optimize.request.OptimizeRequest` (every option,
+validated once) and runs :func:`run_optimization`, which reads like pvlib's ``ModelChain.run_model``::
+
+    reference -> starts -> solve -> check -> polish -> verify -> report
+
+each stage a small function returning a small frozen dataclass (:class:`Reference`, :class:`Starts`,
+:class:`Solve`, :class:`Polish`, :class:`Verification`; the report is the
+:class:`~prototype.optimize.report.CamOptimizeResult`). What the stages share -- the rig and its cams,
+the simulations (built once, closed at the end), the evaluation history and the stage times -- is a
+:class:`Session`. :func:`build_problem` gives the optimiser's problem on its own.
+"""
 from __future__ import annotations
 
 import logging
 import time
+from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
-from scipy.optimize import OptimizeResult
 
-from ..costs import DEFAULT_STEP, InfeasibleLimitsError, Limits, LimitsError, resolve_limits
+from ..costs import InfeasibleLimitsError, Limits, resolve_limits
 from ..errors import SimulationError
 from ..motion.laws import spline_name
 from ..progress import LINE
 from .gradients import ReducedTangent
 from .problem import (
     FD_STEP,
-    margin_vector,
     FEASIBILITY_TOL,
     CamProblem,
-    OptimizationError,
     _active,
-    _check_kinematic_feasibility,
-    _check_size,
     _describe_violation,
     _max_violation,
     _pack_for,
-    _start_points,
     _stroke,
     _summaries_margins,
-    check_settings,
+    margin_vector,
 )
+from .report import CamOptimizeResult
+from .request import DEFAULTS, OptimizationError, OptimizeRequest, check_kinematic_feasibility, check_size
 
 log = logging.getLogger(__name__)
 
 #: a correction round whose knots moved less than this (fraction of the stroke) ends the polish
 POLISH_XTOL = 1e-7
+#: multi-start perturbation amplitude (fraction of the stroke) and number of sine modes
+PERTURBATION = 0.03
+PERTURBATION_MODES = 3
+
+
+# --------------------------------------------------------------------------- the entry points
+
+
+def optimize(rig="paper", cost=DEFAULTS["cost"], spline=DEFAULTS["spline"], breakpoints=DEFAULTS["breakpoints"],
+             fidelity=DEFAULTS["fidelity"], starts=DEFAULTS["starts"], limits=DEFAULTS["limits"],
+             verify=DEFAULTS["verify"], progress=True, seed=DEFAULTS["seed"], *, cycle=DEFAULTS["cycle"],
+             max_iterations=DEFAULTS["max_iterations"], polish_iterations=DEFAULTS["polish_iterations"],
+             ftol=DEFAULTS["ftol"], report_cycles=DEFAULTS["report_cycles"], step=DEFAULTS["step"],
+             substeps=DEFAULTS["substeps"], precondition=DEFAULTS["precondition"], gradients=DEFAULTS["gradients"]):
+    """Optimise the free segments of a rig's cam for one cost.
+
+    The options are the fields of :class:`~prototype.optimize.request.OptimizeRequest` (their defaults are
+    its field defaults, :data:`prototype.optimize.DEFAULTS`); they are validated before anything is loaded
+    or simulated. With a request at hand: ``run_optimization(rig, request)``.
+
+    Parameters
+    ----------
+    rig : Rig, str or Path
+        The rig (bundled name, file or :class:`prototype.rig.Rig`).
+    cost : str
+        ``energy``, ``peak_power``, ``torque_rms`` or ``torque_peak`` (:data:`prototype.costs.COSTS`).
+    spline : str or int
+        ``cubic`` / 3 or ``quintic`` / 5.
+    breakpoints : int
+        Subintervals per free segment, ``n > 3`` (``n - 3`` free knots each).
+    fidelity : {'reduced', 'multibody'}
+        Fidelity of the optimisation (the polish and the verification use multibody).
+    starts : int
+        Number of SLSQP starts (0: Poly5 knots; the others perturbed, see ``seed``).
+    limits : None, dict or Limits
+        None: the defaults (:func:`prototype.costs.resolve_limits`); a dict:
+        overrides of them (keys of :data:`prototype.costs.LIMIT_KEYS`); a
+        :class:`Limits`: used as given (``None`` fields not imposed).
+    verify : bool
+        Polish and verify on the multibody prototype. Without, the summaries
+        are on ``fidelity``.
+    progress : bool
+        Log one progress record per SLSQP iteration (logger ``prototype.optimize``, INFO): a bar on a
+        terminal or in a notebook, one line per iteration otherwise (:mod:`prototype.progress`).
+    seed : int
+        Seed of the multi-start perturbations (>= 0).
+    cycle : int
+        Cycle the cost is evaluated on (0: the first from rest, the reference
+        case); the constraints hold over cycles ``0 .. cycle``.
+    max_iterations : int
+        SLSQP iterations per start.
+    polish_iterations : int
+        Multibody polish (0: none). With exact gradients: the most rounds of the measured correction,
+        one multibody run each (see the package docstring); with finite differences: SLSQP iterations
+        on the multibody prototype.
+    ftol : float
+        SLSQP's tolerance on the relative change of the cost.
+    report_cycles : int
+        Cycles of the verification runs (the summaries; at least ``cycle + 1`` are run).
+    step, substeps : float, int
+        Simulation grid: mechanical step [s] and electrical sub-steps per step
+        (:class:`prototype.simulation.Simulation`).
+    precondition : bool
+        SLSQP on variables preconditioned by the reference torque's Gauss-Newton metric.
+    gradients : {'exact', 'finite-difference'}
+        ``exact`` (default): derivatives of the simulated outputs from the reduced fidelity's tangent-linear
+        kernel (:mod:`prototype.optimize.tangent`), on ``multibody`` with the multibody values;
+        ``finite-difference``: central differences (``FD_STEP``) of the optimisation fidelity.
+    Returns
+    -------
+    CamOptimizeResult
+        A :class:`scipy.optimize.OptimizeResult` with a short repr: ``x`` (free knots [rad]), ``fun`` (cost
+        of the final law on its final fidelity, in the cost's unit), ``success``, ``status``, ``message``,
+        ``nfev`` (all evaluations), ``nit`` (all SLSQP iterations), ``cam``
+        (the optimal Cam), ``initial`` (summary of the Poly5 law),
+        ``initial_spline`` (of the spline that samples it), ``optimal``
+        (summary of the final law) -- on the multibody prototype when
+        ``verify`` --, ``initial_cam``, ``history`` (every evaluation: x,
+        cost, max_violation, fidelity, wall time, stage, start, probe),
+        ``active_constraints``, ``max_constraint_violation``, ``feasible``,
+        ``wall_time_s``, ``timing``, ``start`` (index of the winning start),
+        ``starts`` (per-start reports), ``limits``, ``polish``, ``epigraph``,
+        ``fd_step``, ``gradients``, ``cost``, ``spline``, ``breakpoints``, ``fidelity``,
+        ``cycle``, and the two verification Results ``initial_result`` and
+        ``optimal_result``.
+
+    Raises
+    ------
+    CostError, LawError, OptimizationError, LimitsError
+        Bad settings.
+    InfeasibleLimitsError
+        Limits no law can meet, or no feasible point found at all.
+    """
+    request = OptimizeRequest(cost=cost, spline=spline, breakpoints=breakpoints, fidelity=fidelity, starts=starts,
+                              limits=limits, verify=verify, seed=seed, cycle=cycle, max_iterations=max_iterations,
+                              polish_iterations=polish_iterations, ftol=ftol, report_cycles=report_cycles, step=step,
+                              substeps=substeps, precondition=precondition, gradients=gradients)
+    return run_optimization(rig, request, progress=progress)
+
+
+def run_optimization(rig, request: OptimizeRequest, progress=True) -> CamOptimizeResult:
+    """Run the stages of an optimisation (module docstring) of ``rig`` for a validated request."""
+    s = Session(rig, request, progress)
+    try:
+        ref = s.timed("setup_s", reference, s)
+        pts = starts(s)
+        sol = s.timed("optimize_s", solve, s, ref, pts)
+        sol = s.timed("verify_starts_s", check, s, ref, sol)
+        pol = s.timed("polish_s", polish, s, ref, sol)
+        ver = s.timed("verify_s", verify, s, ref, sol, pol)
+        return report(s, ref, sol, pol, ver)
+    finally:
+        s.close()
+
+
+# --------------------------------------------------------------------------- what the stages share
+
+
+class Session:
+    """The rig, its cams and the bookkeeping the stages share; the simulations, built once, closed at the end.
+
+    Opening it loads the rig, makes the spline cam from the rig's Poly5 cycle and checks the request
+    against them (free segments, subinterval length, memory, the limits' keys and values) before
+    anything is simulated.
+    """
+
+    def __init__(self, rig, request: OptimizeRequest, progress=True):
+        from ..rig import load_rig
+        from ..simulation import cam_from_rig
+
+        self.clock = time.perf_counter()
+        self.request = request
+        self.cost = request.cost_spec
+        self.degree = request.degree
+        self.stream = bool(progress)
+        self.rig = load_rig(rig)
+        self.poly5 = cam_from_rig(self.rig)
+        self.base = self.poly5.with_spline(self.degree, int(request.breakpoints))
+        if self.base.n_free == 0:
+            raise OptimizationError(f"rig '{self.rig.name}': the cam has no free segment to optimise")
+        check_size(self.base, request.step, request.starts, request.max_iterations, request.polish_iterations)
+        self.x0 = self.base.free_parameters()
+        self.stroke = _stroke(self.base)
+        self.p = _pack_for(self.rig, self.base, request.step, request.substeps)
+        self.timing: dict = {}
+        self.history: list = []
+        self._sims: dict = {}
+        self._tangent = None
+        if request.limits is None or isinstance(request.limits, dict):  # checked now, resolved with the Poly5 run
+            resolve_limits(self.rig, dict(request.limits or {}), reference_cam=self.poly5, reference_torque_peak=1.0)
+
+    def timed(self, key, stage, *args):
+        """Run a stage and add its wall time [s] to ``timing[key]``."""
+        t0 = time.perf_counter()
+        try:
+            return stage(*args)
+        finally:
+            self.timing[key] = self.timing.get(key, 0.0) + time.perf_counter() - t0
+
+    def simulation(self, fidelity):
+        """The simulation of the spline cam on ``fidelity`` (one per fidelity; stability checked per run)."""
+        from ..simulation import Simulation
+
+        if fidelity not in self._sims:
+            r = self.request
+            self._sims[fidelity] = Simulation(self.rig, self.base, fidelity=fidelity, step=r.step,
+                                              substeps=r.substeps, check_stability=False)
+        return self._sims[fidelity]
+
+    def tangent_model(self) -> ReducedTangent:
+        """The tangent-linear reduced model (exact gradients), on the reduced simulation."""
+        if self._tangent is None:
+            self._tangent = ReducedTangent(self.simulation("reduced"), self.base)
+        return self._tangent
+
+    def problem(self, limits: Limits, fidelity, stage, **kw) -> CamProblem:
+        """A fresh SLSQP problem on ``fidelity`` for ``stage`` (recording into the shared history)."""
+        r = self.request
+        needs = self.cost.needs_prototype or limits.needs_simulation
+        return CamProblem(base_cam=self.base, cost=self.cost, limits=limits,
+                          sim=self.simulation(fidelity) if needs else None, p=self.p, step=r.step, cycle=r.cycle,
+                          stroke=self.stroke, stage=stage, fidelity=fidelity, history=self.history, clock=self.clock,
+                          progress=self.stream, gradients=r.gradients,
+                          tangent=self.tangent_model() if (r.gradients == "exact" and needs) else None, **kw)
+
+    def close(self):
+        for sim in self._sims.values():
+            sim.close()
+
+
+# --------------------------------------------------------------------------- reference
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The Poly5 reference on the optimisation fidelity and the limits it gives (the default torque limit)."""
+
+    limits: Limits
+    #: the Poly5 law's run over ``cycle + 1`` cycles (None: nothing needed simulating)
+    run: object = None
+
+
+def reference(s: Session) -> Reference:
+    """Simulate the Poly5 law on the optimisation fidelity (stability checked once here); resolve the limits."""
+    r = s.request
+    given = r.limits
+    run = None
+    if s.cost.needs_prototype or not isinstance(given, Limits) or given.needs_simulation:
+        run = s.simulation(r.fidelity).run(cycles=r.cycles, cam=s.poly5, check_stability=True)
+    if isinstance(given, Limits):
+        limits = given
+    else:
+        limits = resolve_limits(
+            s.rig, dict(given or {}), reference_cam=s.poly5,
+            reference_torque_peak=lambda: float(np.max(np.abs(run["tau_m"]))),
+            torque_source=f"Poly5 peak |tau_m| ({r.fidelity}, {r.cycles} cycle(s))",
+        )
+    check_kinematic_feasibility(s.base, limits)
+    return Reference(limits=limits, run=run)
+
+
+# --------------------------------------------------------------------------- starts
+
+
+@dataclass(frozen=True)
+class Starts:
+    """The SLSQP start points [rad] and what each is."""
+
+    points: tuple
+    kinds: tuple
+
+
+def starts(s: Session) -> Starts:
+    """Start 0: the Poly5 knots; start k: plus a smooth deterministic perturbation (``seed``)."""
+    r = s.request
+    points = start_points(s.base, s.x0, r.starts, r.seed, s.stroke)
+    kinds = tuple("poly5 knots" if k == 0 else f"poly5 knots + perturbation (seed {r.seed})" for k in range(len(points)))
+    return Starts(points=tuple(points), kinds=kinds)
+
+
+def start_points(cam, x0, n_starts, seed, stroke):
+    """Start 0: ``x0``; start k: plus ``PERTURBATION`` of the stroke times a sum of ``PERTURBATION_MODES``
+    sine modes per free segment, their weights drawn from ``numpy.random.default_rng(seed)`` [rad]."""
+    rng = np.random.default_rng(seed)
+    points = [np.asarray(x0, dtype=float)]
+    for _ in range(1, n_starts):
+        parts = []
+        for seg in cam.segments:
+            law = seg.law
+            if not (seg.free and hasattr(law, "n_free")):
+                continue
+            u = np.arange(2, law.n - 1) / law.n  # normalised breakpoints of q_2 .. q_(n-2)
+            c = rng.standard_normal(PERTURBATION_MODES)
+            modes = np.arange(1, PERTURBATION_MODES + 1)
+            shape = (c[:, None] * np.sin(np.pi * modes[:, None] * u[None, :]) / modes[:, None]).sum(axis=0)
+            parts.append(PERTURBATION * stroke * shape)
+        points.append(points[0] + np.concatenate(parts))
+    return points
+
+
+# --------------------------------------------------------------------------- solve and check
+
+
+@dataclass(frozen=True)
+class Solve:
+    """The SLSQP runs on the optimisation fidelity, the winner, and (``verify``) the multibody check problem."""
+
+    problem: CamProblem
+    #: one report per start (dicts of CamProblem.solve, with ``index``, ``x_start``, ``kind`` and, after the
+    #: check, ``multibody``)
+    runs: tuple
+    #: the feasible start of lowest cost, else the start of least violation
+    winner: dict
+    #: the Poly5 law's cost on the optimisation fidelity (the cost scale)
+    f0: float | None
+    #: the multibody problem of the check, the polish and the verification (its Results kept); None before
+    check: CamProblem | None = None
+
+    @property
+    def feasible_runs(self) -> list:
+        return [r for r in self.runs if r["feasible"]]
+
+    @property
+    def nit(self) -> int:
+        return sum(r["nit"] for r in self.runs)
+
+
+def solve(s: Session, ref: Reference, pts: Starts) -> Solve:
+    """One SLSQP run per start on the optimisation fidelity; the winner."""
+    r = s.request
+    name = s.cost.name
+    prob = s.problem(ref.limits, r.fidelity, "optimize")
+    runs = []
+    f0 = None
+    for k, (xs, kind) in enumerate(zip(pts.points, pts.kinds)):
+        label = f"[{name} {r.fidelity} start {k + 1}/{r.starts}]"
+        if s.stream:
+            log.info(f"{label} SLSQP over {s.base.n_free} knots{' (epigraph form)' if s.cost.is_peak else ''} ...",
+                     extra=LINE)
+        if f0 is None:
+            f0 = prob.outputs(s.x0).cost
+        run = prob.solve(xs, maxiter=r.max_iterations, ftol_rel=r.ftol, start_index=k, label=label, f0=f0,
+                         precondition=r.precondition)
+        run.update(index=k, x_start=xs, kind=kind)
+        runs.append(run)
+        if s.stream:
+            log.info(f"{label} {run['message']} after {run['nit']} iterations, {run['nfev']} evaluations: "
+                     f"cost {run['cost']:.6g} {s.cost.unit}, feasible {run['feasible']}", extra=LINE)
+    feasible = [run for run in runs if run["feasible"]]
+    winner = min(feasible, key=lambda run: run["cost"]) if feasible else min(runs, key=lambda run: run["max_violation"])
+    return Solve(problem=prob, runs=tuple(runs), winner=winner, f0=f0)
+
+
+def check(s: Session, ref: Reference, sol: Solve) -> Solve:
+    """Every start's optimum on the multibody prototype (``verify``): ``runs[k]["multibody"]``."""
+    r = s.request
+    if not r.verify:
+        return sol
+    # one multibody problem for the starts' check, the polish and the final run (its Results kept)
+    mb = CamProblem(base_cam=s.base, cost=s.cost, limits=ref.limits, sim=s.simulation("multibody"), p=s.p,
+                    step=r.step, cycle=r.cycle, stroke=s.stroke, stage="verify", fidelity="multibody",
+                    history=s.history, clock=s.clock, progress=None, gradients=r.gradients,
+                    tangent=s.tangent_model() if r.gradients == "exact" else None, keep_results=4)
+    mb.needs_sim = True
+    for run in sol.runs:
+        mb.start = run["index"]
+        o = mb.outputs(run["x"])
+        run["multibody"] = {**(o.metrics or {}), "cost": o.cost, "max_violation": mb.violation(run["x"]),
+                            "error": o.error}
+    return Solve(problem=sol.problem, runs=sol.runs, winner=sol.winner, f0=sol.f0, check=mb)
+
+
+# --------------------------------------------------------------------------- polish
+
+
+@dataclass(frozen=True)
+class Polish:
+    """The law after the multibody polish (the winner's when there was none) and the polish's report."""
+
+    x: np.ndarray
+    #: the fidelity ``x`` was last moved on
+    fidelity: str
+    #: what the polish did (``polish`` of the result and of summary.json)
+    report: dict
+    #: its SLSQP iterations
+    nit: int = 0
+
+
+def polish(s: Session, ref: Reference, sol: Solve) -> Polish:
+    """Polish the winner on multibody: measured correction (exact gradients) or SLSQP iterations there."""
+    r = s.request
+    win = sol.winner
+    rep = {"done": False, "message": ("the optimisation ran on multibody" if r.fidelity == "multibody" else
+                                      "not requested (verify=False)" if not r.verify else
+                                      "no feasible optimum to polish")}
+    if not (r.verify and r.fidelity != "multibody" and sol.feasible_runs):
+        return Polish(x=win["x"], fidelity=r.fidelity, report=rep)
+    mb = sol.check
+    mb.stage = "polish"
+    mb.start = win["index"]
+    mb_feasible = mb.feasible(win["x"])
+    out = Polish(x=win["x"], fidelity=r.fidelity, report=rep)
+    if r.polish_iterations == 0:
+        rep["message"] = "polish_iterations = 0"
+    elif not s.cost.needs_prototype and mb_feasible:
+        rep["message"] = "skipped: the cost does not depend on the fidelity and the optimum is feasible on multibody"
+    elif r.gradients == "exact":
+        x_pol, done = _corrected_polish(partial(s.problem, ref.limits), sol.problem, mb, win, r.polish_iterations,
+                                        r.ftol, r.max_iterations, s.cost, s.stream)
+        rep.update(done)
+        out = Polish(x=x_pol if done["accepted"] else win["x"],
+                     fidelity="multibody" if done["accepted"] else r.fidelity, report=rep, nit=done["nit"])
+    else:
+        out = _fd_polish(s, ref, sol, mb_feasible, rep)
+    rep["start_feasible_on_multibody"] = bool(mb_feasible)
+    return out
+
+
+def _fd_polish(s: Session, ref: Reference, sol: Solve, mb_feasible, rep) -> Polish:
+    """The multibody polish with finite differences: ``polish_iterations`` SLSQP iterations on multibody."""
+    r = s.request
+    win = sol.winner
+    pol = s.problem(ref.limits, "multibody", "polish")
+    pol.start = win["index"]
+    label = f"[{s.cost.name} multibody polish]"
+    if s.stream:
+        log.info(f"{label} {r.polish_iterations} SLSQP iteration(s) from start {win['index'] + 1}'s optimum", extra=LINE)
+    pr = pol.solve(win["x"], maxiter=r.polish_iterations, ftol_rel=r.ftol, start_index=win["index"], label=label,
+                   f0=sol.f0, sigma=win["sigma"], variables=win["variables"])
+    rep.update(done=True, method="finite-difference SLSQP on multibody", message=pr["message"], nit=pr["nit"],
+               nfev=pr["nfev"], multibody_runs=pr["nfev"], wall_time_s=pr["wall_time_s"], feasible=pr["feasible"])
+    x_final, fid_final = win["x"], r.fidelity
+    start_cost_mb = pol.outputs(win["x"]).cost
+    if pr["feasible"] and (not mb_feasible or pr["cost"] <= start_cost_mb):
+        x_final, fid_final = pr["x"], "multibody"
+        rep["accepted"] = True
+        rep["cost_change"] = pr["cost"] - start_cost_mb
+    else:
+        rep["accepted"] = False
+        if not mb_feasible:
+            best = pol.best_feasible()
+            if best is not None:
+                x_final, fid_final = best[0], "multibody"
+    # the iteration limit of a polish is its normal end, not a failure
+    rep["solver_success"] = pr["solver_success"] or pr["status"] == 9
+    return Polish(x=x_final, fidelity=fid_final, report=rep, nit=pr["nit"])
 
 
 def _corrected_polish(problem, red, mb, win, rounds, ftol, maxiter, cost_obj, stream):
@@ -113,457 +529,177 @@ def _corrected_polish(problem, red, mb, win, rounds, ftol, maxiter, cost_obj, st
     return best_x, report
 
 
-# --------------------------------------------------------------------------- the driver
+# --------------------------------------------------------------------------- verify
 
 
-def optimize(rig="paper", cost="energy", spline="cubic", breakpoints=10, fidelity="reduced", starts=1,
-             limits=None, verify=True, progress=True, seed=0, *, cycle=0, max_iterations=100,
-             polish_iterations=3, ftol=1e-7, report_cycles=1, step=DEFAULT_STEP, substeps=2, precondition=True,
-             gradients="exact"):
-    """Optimise the free segments of a rig's cam for one cost.
+@dataclass(frozen=True)
+class Verification:
+    """The final law, the Poly5 law and its spline on the full prototype (``verify``; else on ``fidelity``)."""
 
-    Parameters
-    ----------
-    rig : Rig, str or Path
-        The rig (bundled name, file or :class:`prototype.rig.Rig`).
-    cost : str
-        ``energy``, ``peak_power``, ``torque_rms`` or ``torque_peak`` (:data:`prototype.costs.COSTS`).
-    spline : str or int
-        ``cubic`` / 3 or ``quintic`` / 5.
-    breakpoints : int
-        Subintervals per free segment, ``n > 3`` (``n - 3`` free knots each).
-    fidelity : {'reduced', 'multibody'}
-        Fidelity of the optimisation (the polish and the verification use multibody).
-    starts : int
-        Number of SLSQP starts (0: Poly5 knots; the others perturbed, see ``seed``).
-    limits : None, dict or Limits
-        None: the defaults (:func:`prototype.costs.resolve_limits`); a dict:
-        overrides of them (keys of :data:`prototype.costs.LIMIT_KEYS`); a
-        :class:`Limits`: used as given (``None`` fields not imposed).
-    verify : bool
-        Polish and verify on the multibody prototype. Without, the summaries
-        are on ``fidelity``.
-    progress : bool
-        Log one progress record per SLSQP iteration (logger ``prototype.optimize``, INFO): a bar on a
-        terminal or in a notebook, one line per iteration otherwise (:mod:`prototype.progress`).
-    seed : int
-        Seed of the multi-start perturbations.
-    cycle : int
-        Cycle the cost is evaluated on (0: the first from rest, the reference
-        case); the constraints hold over cycles ``0 .. cycle``.
-    max_iterations : int
-        SLSQP iterations per start.
-    polish_iterations : int
-        Multibody polish (0: none). With exact gradients: the most rounds of the measured correction,
-        one multibody run each (see the package docstring); with finite differences: SLSQP iterations
-        on the multibody prototype.
-    ftol : float
-        SLSQP's tolerance on the relative change of the cost.
-    report_cycles : int
-        Cycles of the verification runs (the summaries; >= cycle + 1).
-    step, substeps
-        Simulation grid (:class:`prototype.simulation.Simulation`).
-    precondition : bool
-        SLSQP on variables preconditioned by the reference torque's Gauss-Newton metric.
-    gradients : {'exact', 'finite-difference'}
-        ``exact`` (default): derivatives of the simulated outputs from the reduced fidelity's tangent-linear
-        kernel (:mod:`prototype.optimize.tangent`), on ``multibody`` with the multibody values;
-        ``finite-difference``: central differences (``FD_STEP``) of the optimisation fidelity.
+    cam: object
+    #: the fidelity of the verification runs
+    fidelity: str
+    #: the Results of the Poly5 law, of its spline and of the final law (None: not simulated, or it failed)
+    initial_result: object
+    spline_result: object
+    optimal_result: object
+    #: the final law's cost on ``fidelity`` [cost unit] (nan if its run failed)
+    fun: float
+    max_violation: float
+    active: list
+    feasible: bool
+    #: why the final law could not be simulated (None: it could)
+    error: str | None = None
 
-    Returns
-    -------
-    CamOptimizeResult
-        A :class:`scipy.optimize.OptimizeResult` with a short repr: ``x`` (free knots [rad]), ``fun`` (cost of the final law on its final
-        fidelity, in the cost's unit), ``success``, ``status``, ``message``,
-        ``nfev`` (all evaluations), ``nit`` (all SLSQP iterations), ``cam``
-        (the optimal Cam), ``initial`` (summary of the Poly5 law),
-        ``initial_spline`` (of the spline that samples it), ``optimal``
-        (summary of the final law) -- on the multibody prototype when
-        ``verify`` --, ``initial_cam``, ``history`` (every evaluation: x,
-        cost, max_violation, fidelity, wall time, stage, start, probe),
-        ``active_constraints``, ``max_constraint_violation``, ``feasible``,
-        ``wall_time_s``, ``timing``, ``start`` (index of the winning start),
-        ``starts`` (per-start reports), ``limits``, ``polish``, ``epigraph``,
-        ``fd_step``, ``gradients``, ``cost``, ``spline``, ``breakpoints``, ``fidelity``,
-        ``cycle``, and the two verification Results ``initial_result`` and
-        ``optimal_result``.
 
-    Raises
-    ------
-    CostError, LawError, OptimizationError, LimitsError
-        Bad settings.
-    InfeasibleLimitsError
-        Limits no law can meet, or no feasible point found at all.
-    """
-    from ..rig import load_rig
-    from ..simulation import Simulation, cam_from_rig
-
-    clock = time.perf_counter()
-    cost_obj, degree = check_settings(cost, spline, breakpoints, fidelity, starts, cycle, polish_iterations,
-                                       max_iterations, gradients)
-    stream = bool(progress)
-    rig = load_rig(rig)
-    poly5 = cam_from_rig(rig)
-    base = poly5.with_spline(degree, int(breakpoints))
-    if base.n_free == 0:
-        raise OptimizationError(f"rig '{rig.name}': the cam has no free segment to optimise")
-    _check_size(base, step, starts, max_iterations, polish_iterations)
-    x0 = base.free_parameters()
-    stroke = _stroke(base)
-    p = _pack_for(rig, base, step, substeps)
-    cycles = cycle + 1
-    report_cycles = max(int(report_cycles), cycles)
-    timing = {}
-
-    # ---- limits (validated before anything is simulated)
-    if isinstance(limits, Limits):
-        lim = limits
-        given = None
-    elif limits is None or isinstance(limits, dict):
-        given = dict(limits or {})
-        resolve_limits(rig, given, reference_cam=poly5, reference_torque_peak=1.0)  # validate before simulating
-        lim = None
-    else:
-        raise LimitsError(f"limits {limits!r}: must be None, a dict of limits or a Limits")
-
-    sims = {}
-    tangents = []
-
-    def simulation(fid):
-        if fid not in sims:
-            sims[fid] = Simulation(rig, base, fidelity=fid, step=step, substeps=substeps, check_stability=False)
-        return sims[fid]
-
-    def tangent_model():
-        if not tangents:
-            tangents.append(ReducedTangent(simulation("reduced"), base))
-        return tangents[0]
-
-    try:
-        # ---- the Poly5 reference on the optimisation fidelity (stability checked once here)
-        t0 = time.perf_counter()
-        needs_sim = cost_obj.needs_prototype or lim is None or lim.needs_simulation
-        ref_opt = None
-        if needs_sim:
-            sim_opt = simulation(fidelity)
-            sim_opt.check_stability = True
-            ref_opt = sim_opt.run(cycles=cycles, cam=poly5)
-            sim_opt.check_stability = False
-        if lim is None:
-            lim = resolve_limits(
-                rig, given, reference_cam=poly5,
-                reference_torque_peak=lambda: float(np.max(np.abs(ref_opt["tau_m"]))),
-                torque_source=f"Poly5 peak |tau_m| ({fidelity}, {cycles} cycle(s))",
-            )
-        _check_kinematic_feasibility(base, lim)
-        timing["setup_s"] = time.perf_counter() - t0
-
-        history: list = []
-
-        def problem(fid, stage, grad=gradients, **kw):
-            needs = cost_obj.needs_prototype or lim.needs_simulation
-            sim = simulation(fid) if needs else None
-            tm = tangent_model() if (grad == "exact" and needs) else None
-            return CamProblem(base_cam=base, cost=cost_obj, limits=lim, sim=sim, p=p, step=step, cycle=cycle,
-                              stroke=stroke, stage=stage, fidelity=fid, history=history, clock=clock,
-                              progress=stream, gradients=grad, tangent=tm, **kw)
-
-        # ---- multi-start on the optimisation fidelity
-        t0 = time.perf_counter()
-        prob = problem(fidelity, "optimize")
-        points = _start_points(base, x0, starts, seed, stroke)
-        runs = []
-        f0 = None
-        for k, xs in enumerate(points):
-            label = f"[{cost_obj.name} {fidelity} start {k + 1}/{starts}]"
-            if stream:
-                log.info(f"{label} SLSQP over {base.n_free} knots"
-                         f"{' (epigraph form)' if cost_obj.is_peak else ''} ...", extra=LINE)
-            if f0 is None:
-                f0 = prob.outputs(x0).cost
-            run = prob.solve(xs, maxiter=max_iterations, ftol_rel=ftol, start_index=k, label=label, f0=f0,
-                             precondition=precondition)
-            run["index"] = k
-            run["x_start"] = xs
-            run["kind"] = "poly5 knots" if k == 0 else f"poly5 knots + perturbation (seed {seed})"
-            runs.append(run)
-            if stream:
-                log.info(f"{label} {run['message']} after {run['nit']} iterations, {run['nfev']} evaluations: "
-                         f"cost {run['cost']:.6g} {cost_obj.unit}, feasible {run['feasible']}", extra=LINE)
-        timing["optimize_s"] = time.perf_counter() - t0
-
-        feasible_runs = [r for r in runs if r["feasible"]]
-        if feasible_runs:
-            win = min(feasible_runs, key=lambda r: r["cost"])
+def verify(s: Session, ref: Reference, sol: Solve, pol: Polish) -> Verification:
+    """Run the final law (and Poly5, and its spline) on the prototype; its margins, cost and active limits."""
+    r = s.request
+    x_final = np.asarray(pol.x)
+    final_cam = s.base.with_free_parameters(pol.x)
+    vfid = "multibody" if r.verify else r.fidelity
+    vprob = s.problem(ref.limits, vfid, "verify")
+    _, _, kin_m = vprob.kin.evaluate(x_final)
+    results, error = {}, None
+    simulated = r.verify or s.cost.needs_prototype or ref.limits.needs_simulation
+    if simulated:
+        results, error = _verification_runs(s, sol, final_cam, pol.x, vfid)
+        optimal = results.get("optimal")
+        if optimal is not None:
+            margins = _summaries_margins(optimal, ref.limits, vprob.edges, r.cycles, kin_m)
+            fun = float(s.cost(optimal, r.cycle))
         else:
-            win = min(runs, key=lambda r: r["max_violation"])
+            margins = {**kin_m, "simulation": np.array([-np.inf])}
+            fun = float("nan")
+    else:  # kinematics-only cost and limits: nothing to simulate
+        margins = dict(kin_m)
+        fun = float(vprob.outputs(x_final).cost)
+    viol = _max_violation(margins)
+    margins.pop("simulation", None)
+    active = _active(margins, vprob.labels(), ref.limits)
+    if simulated and error is None:
+        s.history[-1]["max_violation"] = viol
+    return Verification(cam=final_cam, fidelity=vfid, initial_result=results.get("initial"),
+                        spline_result=results.get("initial_spline"), optimal_result=results.get("optimal"),
+                        fun=fun, max_violation=viol, active=active, feasible=viol <= FEASIBILITY_TOL, error=error)
 
-        # ---- every start's optimum on the multibody prototype
-        t0 = time.perf_counter()
-        check = None
-        if verify:
-            # one multibody problem for the starts' check, the polish and the final run (its Results kept)
-            check = CamProblem(base_cam=base, cost=cost_obj, limits=lim, sim=simulation("multibody"), p=p, step=step,
-                               cycle=cycle, stroke=stroke, stage="verify", fidelity="multibody", history=history,
-                               clock=clock, progress=None, gradients=gradients,
-                               tangent=tangent_model() if gradients == "exact" else None, keep_results=4)
-            check.needs_sim = True
-            for r in runs:
-                check.start = r["index"]
-                o = check.outputs(r["x"])
-                r["multibody"] = {**(o.metrics or {}), "cost": o.cost, "max_violation": check.violation(r["x"]),
-                                  "error": o.error}
-        timing["verify_starts_s"] = time.perf_counter() - t0
 
-        # ---- polish on multibody
-        t0 = time.perf_counter()
-        polish = {"done": False, "message": ("the optimisation ran on multibody" if fidelity == "multibody" else
-                                             "not requested (verify=False)" if not verify else
-                                             "no feasible optimum to polish")}
-        x_final, fid_final = win["x"], fidelity
-        solver_ok = win["solver_success"]
-        nit_total = sum(r["nit"] for r in runs)
-        if verify and fidelity != "multibody" and feasible_runs:
-            check.stage = "polish"
-            check.start = win["index"]
-            mb_feasible = check.feasible(win["x"])
-            if polish_iterations == 0:
-                polish["message"] = "polish_iterations = 0"
-            elif not cost_obj.needs_prototype and mb_feasible:
-                polish["message"] = ("skipped: the cost does not depend on the fidelity and the optimum is feasible "
-                                     "on multibody")
-            elif gradients == "exact":
-                x_pol, rep = _corrected_polish(problem, prob, check, win, polish_iterations, ftol, max_iterations,
-                                               cost_obj, stream)
-                polish.update(rep)
-                nit_total += rep["nit"]
-                if rep["accepted"]:
-                    x_final, fid_final = x_pol, "multibody"
+def _verification_runs(s: Session, sol: Solve, final_cam, x_final, vfid):
+    """The verification runs ``{"initial", "initial_spline", "optimal"}`` (recorded in the history) and the
+    final law's error (None: it ran). The final law's multibody run is the polish's (or the start check's)
+    when it has the same cycles."""
+    r = s.request
+    vsim = s.simulation(vfid)
+    win = sol.winner
+    runs = {}
+    error = None
+    for name, cam_v in (("initial", s.poly5), ("initial_spline", s.base), ("optimal", final_cam)):
+        tv = time.perf_counter()
+        reused = None
+        if name == "optimal" and sol.check is not None and vfid == "multibody" and r.verify_cycles == r.cycles:
+            reused = sol.check.results.get(np.asarray(x_final, dtype=float).tobytes())
+        try:
+            if reused is not None:
+                vsim.assert_stable(cam_v)
+                runs[name] = reused
             else:
-                pol = problem("multibody", "polish")
-                pol.start = win["index"]
-                label = f"[{cost_obj.name} multibody polish]"
-                if stream:
-                    log.info(f"{label} {polish_iterations} SLSQP iteration(s) from start {win['index'] + 1}'s optimum",
-                             extra=LINE)
-                pr = pol.solve(win["x"], maxiter=polish_iterations, ftol_rel=ftol, start_index=win["index"],
-                               label=label, f0=f0, sigma=win["sigma"], variables=win["variables"])
-                nit_total += pr["nit"]
-                polish.update(done=True, method="finite-difference SLSQP on multibody", message=pr["message"],
-                              nit=pr["nit"], nfev=pr["nfev"], multibody_runs=pr["nfev"],
-                              wall_time_s=pr["wall_time_s"], feasible=pr["feasible"])
-                start_cost_mb = pol.outputs(win["x"]).cost
-                if pr["feasible"] and (not mb_feasible or pr["cost"] <= start_cost_mb):
-                    x_final, fid_final = pr["x"], "multibody"
-                    polish["accepted"] = True
-                    polish["cost_change"] = pr["cost"] - start_cost_mb
-                else:
-                    polish["accepted"] = False
-                    if not mb_feasible:
-                        best = pol.best_feasible()
-                        if best is not None:
-                            x_final, fid_final = best[0], "multibody"
-                # the iteration limit of a polish is its normal end, not a failure
-                polish["solver_success"] = pr["solver_success"] or pr["status"] == 9
-            polish["start_feasible_on_multibody"] = bool(mb_feasible)
-        timing["polish_s"] = time.perf_counter() - t0
-
-        # ---- verification on the full prototype
-        t0 = time.perf_counter()
-        final_cam = base.with_free_parameters(x_final)
-        vfid = "multibody" if verify else fidelity
-        verify_error = None
-        simulate_v = verify or cost_obj.needs_prototype or lim.needs_simulation
-        vprob = problem(vfid, "verify")
-        _, _, kin_m = vprob.kin.evaluate(np.asarray(x_final))
-        labels = vprob.labels()
-        initial_result = spline_result = optimal_result = None
-        if simulate_v:
-            vsim = simulation(vfid)
-            vsim.check_stability = True
-            try:
-                runs_v = {}
-                for name, cam_v in (("initial", poly5), ("initial_spline", base), ("optimal", final_cam)):
-                    tv = time.perf_counter()
-                    reused = None
-                    if name == "optimal" and check is not None and vfid == "multibody" and report_cycles == cycles:
-                        reused = check.results.get(np.asarray(x_final, dtype=float).tobytes())
-                    try:
-                        if reused is not None:  # the polish's (or the start check's) multibody run of this law
-                            vsim.assert_stable(cam_v)
-                            runs_v[name] = reused
-                        else:
-                            runs_v[name] = vsim.run(cycles=report_cycles, cam=cam_v)
-                    except SimulationError as exc:
-                        if name != "optimal":
-                            raise
-                        verify_error = str(exc)
-                        history.append({
-                            "stage": "verify", "start": win["index"], "fidelity": vfid, "probe": False,
-                            "law": name, "x": [float(v) for v in x_final], "cost": float("nan"),
-                            "max_violation": float("inf"), "wall_time_s": time.perf_counter() - tv,
-                            "elapsed_s": time.perf_counter() - clock, "error": verify_error,
-                        })
-                        continue
-                    c = runs_v[name].per_cycle[cycle]
-                    history.append({
-                        "stage": "verify", "start": win["index"], "fidelity": vfid, "probe": False, "law": name,
-                        "x": [float(v) for v in (cam_v.free_parameters() if name != "initial" else x0)],
-                        "cost": float(cost_obj(runs_v[name], cycle)), "max_violation": None,
-                        "wall_time_s": time.perf_counter() - tv, "elapsed_s": time.perf_counter() - clock,
-                        "error": None, "grid_energy_J": c["grid_energy_J"],
-                        "peak_grid_power_W": c["peak_grid_power_W"], "reused_run": reused is not None,
-                    })
-            finally:
-                vsim.check_stability = False
-            initial_result, spline_result = runs_v["initial"], runs_v["initial_spline"]
-            optimal_result = runs_v.get("optimal")
-            if optimal_result is not None:
-                margins = _summaries_margins(optimal_result, lim, vprob.edges, cycles, kin_m)
-                fun = float(cost_obj(optimal_result, cycle))
-            else:
-                margins = {**kin_m, "simulation": np.array([-np.inf])}
-                fun = float("nan")
-        else:  # kinematics-only cost and limits: nothing to simulate
-            margins = dict(kin_m)
-            fun = float(vprob.outputs(np.asarray(x_final)).cost)
-        viol = _max_violation(margins)
-        margins.pop("simulation", None)
-        active = _active(margins, labels, lim)
-        feasible = viol <= FEASIBILITY_TOL
-        if simulate_v and verify_error is None:
-            history[-1]["max_violation"] = viol
-        timing["verify_s"] = time.perf_counter() - t0
-        nfev = sum(1 for _ in history)
-
-        success = bool(solver_ok and feasible and win["feasible"])
-        if not feasible_runs:
-            message = "no feasible point found"
-        elif not win["solver_success"]:
-            message = f"SLSQP did not converge ({win['message']}); best feasible point reported"
-        elif verify_error is not None:
-            message = f"the optimum cannot be simulated on {vfid}: {verify_error}"
-        elif not feasible:
-            message = f"the optimum violates the limits on {vfid} by {viol:.3g} (fraction of the limit)"
-        else:
-            message = f"SLSQP: {win['message']}"
-        if cost_obj.is_peak:
-            message += " [epigraph form: min s subject to window peaks <= s]"
-        start_reports = []
-        for r in runs:
-            start_reports.append({
-                "index": r["index"], "start": r["kind"], "cost": r["cost"], "feasible": r["feasible"],
-                "max_violation": r["max_violation"], "solver_success": r["solver_success"],
-                "message": r["message"], "nit": r["nit"], "nfev": r["nfev"], "wall_time_s": r["wall_time_s"],
-                "x": [float(v) for v in r["x"]], "multibody": r.get("multibody"),
+                runs[name] = vsim.run(cycles=r.verify_cycles, cam=cam_v, check_stability=True)
+        except SimulationError as exc:
+            if name != "optimal":
+                raise
+            error = str(exc)
+            s.history.append({
+                "stage": "verify", "start": win["index"], "fidelity": vfid, "probe": False, "law": name,
+                "x": [float(v) for v in x_final], "cost": float("nan"), "max_violation": float("inf"),
+                "wall_time_s": time.perf_counter() - tv, "elapsed_s": time.perf_counter() - s.clock, "error": error,
             })
-        wall = time.perf_counter() - clock
-        out = CamOptimizeResult(
-            x=np.asarray(x_final, dtype=float), fun=fun, success=success, status=0 if success else 1,
-            message=message, nfev=nfev, nit=nit_total, cam=final_cam, initial_cam=poly5, spline_cam=base,
-            initial=initial_result.summary() if initial_result else None,
-            initial_spline=spline_result.summary() if spline_result else None,
-            optimal=optimal_result.summary() if optimal_result else None,
-            initial_result=initial_result, optimal_result=optimal_result,
-            history=history, active_constraints=active, max_constraint_violation=viol, feasible=feasible,
-            wall_time_s=wall, timing=timing, start=win["index"], starts=start_reports, limits=lim,
-            polish=polish, epigraph=cost_obj.is_peak, fd_step=FD_STEP, gradients=gradients, cost=cost_obj.name,
-            spline=spline_name(degree), breakpoints=int(breakpoints), fidelity=fidelity,
-            final_fidelity=fid_final, verified_on=vfid, cycle=cycle, unit=cost_obj.unit,
+            continue
+        c = runs[name].per_cycle[r.cycle]
+        s.history.append({
+            "stage": "verify", "start": win["index"], "fidelity": vfid, "probe": False, "law": name,
+            "x": [float(v) for v in (cam_v.free_parameters() if name != "initial" else s.x0)],
+            "cost": float(s.cost(runs[name], r.cycle)), "max_violation": None,
+            "wall_time_s": time.perf_counter() - tv, "elapsed_s": time.perf_counter() - s.clock,
+            "error": None, "grid_energy_J": c["grid_energy_J"],
+            "peak_grid_power_W": c["peak_grid_power_W"], "reused_run": reused is not None,
+        })
+    return runs, error
+
+
+# --------------------------------------------------------------------------- report
+
+
+def report(s: Session, ref: Reference, sol: Solve, pol: Polish, ver: Verification) -> CamOptimizeResult:
+    """The result; raises :class:`InfeasibleLimitsError` (holding it) when no evaluated law was feasible."""
+    r = s.request
+    win = sol.winner
+    feasible_runs = sol.feasible_runs
+    nit = sol.nit + pol.nit
+    nfev = len(s.history)
+    success = bool(win["solver_success"] and ver.feasible and win["feasible"])
+    message = _message(s, sol, ver)
+    wall = time.perf_counter() - s.clock
+    summary = (lambda res: res.summary() if res is not None else None)
+    out = CamOptimizeResult(
+        x=np.asarray(pol.x, dtype=float), fun=ver.fun, success=success, status=0 if success else 1,
+        message=message, nfev=nfev, nit=nit, cam=ver.cam, initial_cam=s.poly5, spline_cam=s.base,
+        initial=summary(ver.initial_result), initial_spline=summary(ver.spline_result),
+        optimal=summary(ver.optimal_result), initial_result=ver.initial_result, optimal_result=ver.optimal_result,
+        history=s.history, active_constraints=ver.active, max_constraint_violation=ver.max_violation,
+        feasible=ver.feasible, wall_time_s=wall, timing=s.timing, start=win["index"],
+        starts=[_start_report(run) for run in sol.runs], limits=ref.limits, polish=pol.report,
+        epigraph=s.cost.is_peak, fd_step=FD_STEP, gradients=r.gradients, cost=s.cost.name,
+        spline=spline_name(s.degree), breakpoints=int(r.breakpoints), fidelity=r.fidelity,
+        final_fidelity=pol.fidelity, verified_on=ver.fidelity, cycle=r.cycle, unit=s.cost.unit,
+    )
+    if not feasible_runs:
+        raise InfeasibleLimitsError(
+            f"infeasible limits: no evaluated law satisfies them ({len(s.history)} evaluations, {r.starts} "
+            f"start(s)); the Poly5 start violates them by {_describe_violation(sol.problem, s.x0)}; the least "
+            f"violation found is {min(run['max_violation'] for run in sol.runs):.3g} (start 0: "
+            f"{sol.runs[0]['max_violation']:.3g}, fractions of the limit)",
+            result=out,
         )
-        if not feasible_runs:
-            lim_viol = runs[0]["max_violation"]
-            raise InfeasibleLimitsError(
-                f"infeasible limits: no evaluated law satisfies them ({len(history)} evaluations, {starts} "
-                f"start(s)); the Poly5 start violates them by {_describe_violation(prob, x0)}; the least "
-                f"violation found is {min(r['max_violation'] for r in runs):.3g} (start 0: {lim_viol:.3g}, "
-                "fractions of the limit)",
-                result=out,
-            )
-        if stream and out.optimal is not None:
-            c0, c1 = out.initial["per_cycle"][cycle], out.optimal["per_cycle"][cycle]
-            log.info(f"[{cost_obj.name}] {message}; on {vfid}: grid energy {c0['grid_energy_J']:.3f} -> "
-                     f"{c1['grid_energy_J']:.3f} J, peak grid power {c0['peak_grid_power_W']:.1f} -> "
-                     f"{c1['peak_grid_power_W']:.1f} W; {nit_total} iterations, {nfev} evaluations, {wall:.1f} s",
-                     extra=LINE)
-        return out
-    finally:
-        for s in sims.values():
-            s.close()
+    if s.stream and out.optimal is not None:
+        c0, c1 = out.initial["per_cycle"][r.cycle], out.optimal["per_cycle"][r.cycle]
+        log.info(f"[{s.cost.name}] {message}; on {ver.fidelity}: grid energy {c0['grid_energy_J']:.3f} -> "
+                 f"{c1['grid_energy_J']:.3f} J, peak grid power {c0['peak_grid_power_W']:.1f} -> "
+                 f"{c1['peak_grid_power_W']:.1f} W; {nit} iterations, {nfev} evaluations, {wall:.1f} s", extra=LINE)
+    return out
 
 
-class CamOptimizeResult(OptimizeResult):
-    """The result of :func:`optimize`: a :class:`scipy.optimize.OptimizeResult` with a short repr.
-
-    scipy's own repr lists every field (tens of kB here: the evaluation
-    history, the per-start reports, two time-series Results). This one shows
-    scipy's core names (``message``, ``success``, ``fun``, ``x``, ``nit``,
-    ``nfev``) and a summary line of the verified change in grid energy and
-    peak grid power; ``_repr_html_`` gives the same as a table in a notebook.
-    Every field is still there (``res.keys()``, ``res.history`` ...).
-    """
-
-    _CORE = ("message", "success", "fun", "x", "nit", "nfev")
-
-    def _summary_rows(self) -> list[tuple[str, str]]:
-        def get(key, default=None):
-            return self[key] if key in self else default
-
-        x = np.asarray(get("x", np.zeros(0)), dtype=float).reshape(-1)
-        if x.size > 6:
-            x_text = (np.array2string(x[:3], precision=4, separator=" ")[:-1] + " ... "
-                      + np.array2string(x[-2:], precision=4, separator=" ")[1:])
-        else:
-            x_text = np.array2string(x, precision=4, separator=" ")
-        fun = get("fun")
-        unit = get("unit", "")
-        rows = [
-            ("message", str(get("message", ""))),
-            ("success", str(get("success"))),
-            ("fun", f"{fun:.6g} {unit}".rstrip() if isinstance(fun, (int, float, np.floating)) else repr(fun)),
-            ("x", f"{x_text} ({x.size} knots, rad)"),
-            ("nit", str(get("nit"))),
-            ("nfev", str(get("nfev"))),
-        ]
-        if "cost" in self:
-            rows.append(("cost", f"{get('cost')}, {get('spline')} spline n={get('breakpoints')}, {get('fidelity')}"
-                                 f" -> verified on {get('verified_on')}"))
-        initial, optimal, cyc = get("initial"), get("optimal"), get("cycle", 0)
-        if initial and optimal:
-            try:
-                a, b = initial["per_cycle"][cyc], optimal["per_cycle"][cyc]
-                parts = []
-                for key, label, unit_ in (("grid_energy_J", "grid energy", "J"), ("peak_grid_power_W", "peak grid power",
-                                                                                   "W")):
-                    change = f" ({100 * (b[key] - a[key]) / a[key]:+.1f} %)" if a[key] else ""
-                    parts.append(f"{label} {a[key]:.4g} -> {b[key]:.4g} {unit_}{change}")
-                rows.append(("verified", "; ".join(parts)))
-            except (KeyError, IndexError, TypeError):
-                pass
-        if "wall_time_s" in self:
-            rows.append(("wall_time_s", f"{get('wall_time_s'):.1f}"))
-        others = [k for k in self.keys() if k not in self._CORE]
-        rows.append(("other fields", f"{len(others)}: " + ", ".join(others[:8]) + (", ..." if len(others) > 8 else "")))
-        return rows
-
-    def __repr__(self) -> str:
-        rows = self._summary_rows()
-        width = max(len(k) for k, _ in rows)
-        return "\n".join(f"{k.rjust(width)}: {v}" for k, v in rows)
-
-    def __str__(self) -> str:
-        return self.__repr__()
-
-    def _repr_html_(self) -> str:
-        import html
-
-        body = "".join(f"<tr><th style='text-align:left'>{html.escape(k)}</th><td style='text-align:left'>"
-                       f"{html.escape(v)}</td></tr>" for k, v in self._summary_rows())
-        return f"<table><caption>CamOptimizeResult</caption>{body}</table>"
+def _message(s: Session, sol: Solve, ver: Verification) -> str:
+    win = sol.winner
+    if not sol.feasible_runs:
+        message = "no feasible point found"
+    elif not win["solver_success"]:
+        message = f"SLSQP did not converge ({win['message']}); best feasible point reported"
+    elif ver.error is not None:
+        message = f"the optimum cannot be simulated on {ver.fidelity}: {ver.error}"
+    elif not ver.feasible:
+        message = f"the optimum violates the limits on {ver.fidelity} by {ver.max_violation:.3g} (fraction of the limit)"
+    else:
+        message = f"SLSQP: {win['message']}"
+    if s.cost.is_peak:
+        message += " [epigraph form: min s subject to window peaks <= s]"
+    return message
 
 
-def build_problem(rig="paper", cost="energy", spline="cubic", breakpoints=10, fidelity="reduced", limits=None,
-                  cycle=0, step=DEFAULT_STEP, substeps=2, gradients="exact", power_cap=None):
+def _start_report(run) -> dict:
+    return {
+        "index": run["index"], "start": run["kind"], "cost": run["cost"], "feasible": run["feasible"],
+        "max_violation": run["max_violation"], "solver_success": run["solver_success"],
+        "message": run["message"], "nit": run["nit"], "nfev": run["nfev"], "wall_time_s": run["wall_time_s"],
+        "x": [float(v) for v in run["x"]], "multibody": run.get("multibody"),
+    }
+
+
+# --------------------------------------------------------------------------- the problem alone
+
+
+def build_problem(rig="paper", cost=DEFAULTS["cost"], spline=DEFAULTS["spline"], breakpoints=DEFAULTS["breakpoints"],
+                  fidelity=DEFAULTS["fidelity"], limits=DEFAULTS["limits"], cycle=DEFAULTS["cycle"],
+                  step=DEFAULTS["step"], substeps=DEFAULTS["substeps"], gradients=DEFAULTS["gradients"], power_cap=None):
     """The optimiser's problem on its own (for studies and tests): ``(problem, x0)``.
 
     ``x0`` are the Poly5 knots [rad]. ``limits`` as in :func:`optimize` (None: defaults, the torque
@@ -573,6 +709,7 @@ def build_problem(rig="paper", cost="energy", spline="cubic", breakpoints=10, fi
     """
     from ..rig import load_rig
     from ..simulation import Simulation, cam_from_rig
+    from .request import check_settings
 
     cost_obj, degree = check_settings(cost, spline, breakpoints, fidelity, 1, cycle, 0, 1, gradients)
     rig = load_rig(rig)
@@ -597,52 +734,3 @@ def build_problem(rig="paper", cost="energy", spline="cubic", breakpoints=10, fi
                       clock=time.perf_counter(), progress=None, gradients=gradients, tangent=tangent,
                       power_cap=power_cap)
     return prob, base.free_parameters()
-
-
-# --------------------------------------------------------------------------- reporting
-
-
-def summary_dict(res) -> dict:
-    """JSON-ready summary of an :func:`optimize` result (``summary.json`` of ``prototype optimize``)."""
-    cyc = res.cycle
-    rel = {}
-    for key in ("grid_energy_J", "peak_grid_power_W"):
-        if res.initial is None or res.optimal is None:
-            rel[key] = None
-            continue
-        a = res.initial["per_cycle"][cyc][key]
-        b = res.optimal["per_cycle"][cyc][key]
-        rel[key] = (b - a) / a if a else None
-    return {
-        "cost": res.cost,
-        "cost_unit": res.unit,
-        "cost_value": res.fun,
-        "cycle": cyc,
-        "spline": res.spline,
-        "breakpoints": res.breakpoints,
-        "fidelity": res.fidelity,
-        "verified_on": res.verified_on,
-        "final_fidelity": res.final_fidelity,
-        "x": [float(v) for v in res.x],
-        "x_unit": "rad",
-        "iterations": int(res.nit),
-        "evaluations": int(res.nfev),
-        "success": bool(res.success),
-        "message": res.message,
-        "feasible": bool(res.feasible),
-        "max_constraint_violation": float(res.max_constraint_violation),
-        "active_constraints": res.active_constraints,
-        "epigraph": bool(res.epigraph),
-        "fd_step_scaled": res.fd_step,
-        "gradients": res.get("gradients", "finite-difference"),
-        "start": int(res.start),
-        "starts": res.starts,
-        "polish": res.polish,
-        "limits": res.limits.to_dict(),
-        "wall_time_s": float(res.wall_time_s),
-        "timing_s": dict(res.timing),
-        "relative_change": rel,
-        "initial": res.initial,
-        "initial_spline": res.initial_spline,
-        "optimal": res.optimal,
-    }
