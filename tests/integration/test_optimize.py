@@ -283,9 +283,31 @@ def test_result_repr_is_short_and_keeps_scipys_core_names(energy_run):
     names = [line.split(":", 1)[0].strip() for line in text.splitlines()]
     assert names[:6] == ["message", "success", "fun", "x", "nit", "nfev"]
     assert f"nit: {res.nit}" in text and f"nfev: {res.nfev}" in text and str(res.success) in text
+    assert len(names) <= 10  # a few lines: scipy's six, feasibility, the verified change, the other fields
+    # the cost's value with its unit and name, and the final law's feasibility with its worst margin
+    assert f"fun: {res.fun:.6g} J (energy; cubic spline n=5, reduced -> verified on multibody)" in text
+    assert (f"feasible: {res.feasible} (max violation {res.max_constraint_violation:.3g} of the limit; "
+            f"{len(res.active_constraints)} active constraint(s))") in text
     c0, c1 = res.initial["per_cycle"][0], res.optimal["per_cycle"][0]
     assert f"grid energy {c0['grid_energy_J']:.4g} -> {c1['grid_energy_J']:.4g} J" in text
+    # scipy's core names are the result's fields, and the stages' outputs are there too
+    assert res.x is res["x"] and res.fun == res["fun"] and res.nit == res["nit"] and res.message == res["message"]
+    assert res.nfev == len(res.history)  # every evaluation, the verification runs included
+    assert set(res.timing) == {"setup_s", "optimize_s", "verify_starts_s", "polish_s", "verify_s"}
     html = res._repr_html_()
     assert html.startswith("<table>") and html.count("<tr>") == len(text.splitlines())
     assert str(res) == text
     assert len(repr(res.optimal_result)) < 400 and repr(res.optimal_result).startswith("<Result rig 'paper'")
+
+
+def test_a_request_runs_the_same_stages_as_the_keywords():
+    """run_optimization(rig, OptimizeRequest(...)) is optimize(rig, ...): the same law bit for bit, the same
+    evaluations in the same order (the driver is deterministic: no randomness besides the seeded starts)."""
+    from prototype.optimize import OptimizeRequest, run_optimization
+
+    kw = dict(cost="torque_peak", breakpoints=5, max_iterations=4, starts=2, seed=3, verify=False)
+    a = optimize("paper", progress=False, **kw)
+    b = run_optimization("paper", OptimizeRequest(**kw), progress=False)
+    np.testing.assert_array_equal(a.x, b.x)
+    assert [h["cost"] for h in a.history] == [h["cost"] for h in b.history]
+    assert (a.fun, a.nit, a.nfev, a.message) == (b.fun, b.nit, b.nfev, b.message)
