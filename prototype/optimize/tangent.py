@@ -242,6 +242,131 @@ def _dc_bus_partials(e_c, e_inv, i_inv_prev, v_up, v_on, cap, freq, afe):
 
 
 @njit(cache=True)
+def _primal_substep(s, q, m, kk, theta, omega, omega_emf, ref_theta, ref_omega, jac, pr, sx, sy):
+    """One sub-step of ``train.advance`` re-traced from the state ``s`` (updated), keeping what the tangents need.
+
+    In ``advance``'s order: the controller's samples (the measured currents, E12; the position loop; the
+    velocity loop with the current limit and anti-windup; the current loops with the voltage limit, E19),
+    the motor's RK4 (its sub-step Jacobian into ``jac``, :func:`_motor_jacobian_at`), the inverter and the
+    DC bus. Returns the loops sampled ``(pos, vel, cur)``, the limits hit ``(hit_v, hit_c)``, at the voltage
+    limit the unlimited voltages ``vd_u, vq_u`` [V], their magnitude ``mag`` [V], the scale ``v_max / mag``
+    and ``d v_max / d E_C`` [V/J]; the torque integral ``d_tau`` [N m s], the DC bus's partials ``(c_ec,
+    c_inv, c_rip, g_ec, g_inv, g_rip)`` (:func:`_dc_bus_partials`), the slope ``sw`` [J/A] of the
+    switching losses by ``i_inv``, the new ``i_inv`` [A] and the bus voltage ``v_prev`` [V] before the
+    sub-step.
+    """
+    dt = q[tr.Q_DT]
+    cap = q[tr.Q_CAP]
+    n_p = int(q[tr.Q_NP])
+    n_v = int(q[tr.Q_NV])
+    n_i = int(q[tr.Q_NI])
+    mode = int(q[tr.Q_MODE])
+    limits = q[tr.Q_LIMITS] > 0.5
+    i_d, i_q, _, _ = mot.terminal_currents(s[tr.S_IDM], s[tr.S_IQM], s[tr.S_VD], s[tr.S_VQ], m)
+    s[tr.S_ID] = i_d
+    s[tr.S_IQ] = i_q
+    pos = kk % n_p == 0
+    vel = kk % n_v == 0
+    cur = kk % n_i == 0
+    hit_v = False
+    if pos:  # train._sample_controller, one-sample delays
+        s[tr.S_WPOS] = s[tr.S_WPOS_NEXT]
+        if mode == 0:
+            s[tr.S_WPOS_NEXT] = q[tr.Q_KPP] * (ref_theta[kk] - theta)
+        else:
+            s[tr.S_WPOS_NEXT] = 0.0
+    if vel:
+        s[tr.S_IQREF] = s[tr.S_IQREF_NEXT]
+        if mode == 2:
+            s[tr.S_IQREF_NEXT] = q[tr.Q_IQFIX]
+        else:
+            if mode == 1:
+                w_dag = q[tr.Q_WDFIX]
+            else:
+                w_dag = s[tr.S_WPOS] + q[tr.Q_KFF] * ref_omega[kk]
+            s[tr.S_WDAG] = w_dag
+            ilim = q[tr.Q_IMAX] if limits else np.inf
+            out, integ, hit_v = ctl.pi_step(w_dag - omega, s[tr.S_INT_V], q[tr.Q_KPV], q[tr.Q_KIV], n_v * dt, ilim)
+            s[tr.S_IQREF_NEXT] = out
+            s[tr.S_INT_V] = integ
+            if hit_v:  # current limit: the output is the constant limit, the integrator frozen
+                s[tr.S_NILIM] += 1.0
+    hit_c = False
+    vd_u = 0.0
+    vq_u = 0.0
+    mag = 1.0
+    scale = 1.0
+    dvmax_dec = 0.0
+    if cur:
+        s[tr.S_VD] = s[tr.S_VD_NEXT]
+        s[tr.S_VQ] = s[tr.S_VQ_NEXT]
+        t_i = n_i * dt
+        vd_u, integ_d, _ = ctl.pi_step(0.0 - s[tr.S_ID], s[tr.S_INT_D], q[tr.Q_KPI], q[tr.Q_KII], t_i, np.inf)
+        vq_u, integ_q, _ = ctl.pi_step(s[tr.S_IQREF] - s[tr.S_IQ], s[tr.S_INT_Q], q[tr.Q_KPI], q[tr.Q_KII], t_i,
+                                       np.inf)
+        vd_l, vq_l = vd_u, vq_u
+        if limits:
+            v_max = drv.bus_voltage(s[tr.S_EC], q[tr.Q_CAP]) / math.sqrt(3.0)
+            vd_l, vq_l, hit_c = ctl.limit_voltage(vd_u, vq_u, v_max)
+            if hit_c:  # the voltage vector scaled to the limit (E19), the integrators frozen
+                mag = math.sqrt(vd_u * vd_u + vq_u * vq_u)
+                scale = v_max / mag
+                # d v_max / d E_C = 1 / (C v_dc sqrt 3) with v_dc = sqrt(2 E_C / C)
+                dvmax_dec = 1.0 / (cap * math.sqrt(2.0 * s[tr.S_EC] / cap) * math.sqrt(3.0))
+        if hit_c:
+            s[tr.S_NVLIM] += 1.0
+        else:
+            s[tr.S_INT_D] = integ_d
+            s[tr.S_INT_Q] = integ_q
+        s[tr.S_VD_NEXT] = vd_l
+        s[tr.S_VQ_NEXT] = vq_l
+    # motor RK4 over the sub-step, inverter, DC bus
+    r_inv = q[tr.Q_RINV]
+    vd = s[tr.S_VD]
+    vq = s[tr.S_VQ]
+    x1 = s[tr.S_IDM]
+    y1 = s[tr.S_IQM]
+    a1, b1, t1, pp1, pc1, pf1, pd1 = tr._rates(x1, y1, vd, vq, omega_emf, m, r_inv)
+    x2 = x1 + 0.5 * dt * a1
+    y2 = y1 + 0.5 * dt * b1
+    a2, b2, t2, pp2, pc2, pf2, pd2 = tr._rates(x2, y2, vd, vq, omega_emf, m, r_inv)
+    x3 = x1 + 0.5 * dt * a2
+    y3 = y1 + 0.5 * dt * b2
+    a3, b3, t3, pp3, pc3, pf3, pd3 = tr._rates(x3, y3, vd, vq, omega_emf, m, r_inv)
+    x4 = x1 + dt * a3
+    y4 = y1 + dt * b3
+    a4, b4, t4, pp4, pc4, pf4, pd4 = tr._rates(x4, y4, vd, vq, omega_emf, m, r_inv)
+    w6 = dt / 6.0
+    _motor_jacobian_at(x1, y1, x2, y2, x3, y3, x4, y4, vd, vq, omega_emf, m, r_inv, dt, jac, pr, sx, sy)
+    s[tr.S_IDM] = x1 + w6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    s[tr.S_IQM] = y1 + w6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+    d_tau = w6 * (t1 + 2.0 * t2 + 2.0 * t3 + t4)
+    d_pmsm = w6 * (pp1 + 2.0 * pp2 + 2.0 * pp3 + pp4)
+    d_cd = w6 * (pd1 + 2.0 * pd2 + 2.0 * pd3 + pd4)
+    i_inv = s[tr.S_IINV]
+    d_sw = q[tr.Q_KIGBT] * abs(i_inv) * dt
+    d_li = q[tr.Q_PLI] * dt
+    d_inv = d_pmsm + d_li + d_cd + d_sw
+    e_c = s[tr.S_EC]
+    v_prev = drv.bus_voltage(e_c, cap)
+    i_rip = s[tr.S_IRIP]
+    ec_new, _, _ = drv.dc_bus_step(e_c, d_inv, i_rip, q[tr.Q_VUP], q[tr.Q_VON], cap, q[tr.Q_FREQ], q[tr.Q_AFE] > 0.5)
+    c_ec, c_inv, c_rip, g_ec, g_inv, g_rip = _dc_bus_partials(e_c, d_inv, i_rip, q[tr.Q_VUP], q[tr.Q_VON], cap,
+                                                              q[tr.Q_FREQ], q[tr.Q_AFE] > 0.5)
+    s[tr.S_EC] = ec_new
+    s[tr.S_IINV] = d_inv / dt / v_prev
+    s[tr.S_IRIP] = s[tr.S_IINV] + q[tr.Q_RDECAY] * (s[tr.S_IRIP] - s[tr.S_IINV])
+    if i_inv > 0.0:
+        sw = q[tr.Q_KIGBT] * dt
+    elif i_inv < 0.0:
+        sw = -q[tr.Q_KIGBT] * dt
+    else:
+        sw = 0.0
+    return (pos, vel, cur, hit_v, hit_c, vd_u, vq_u, mag, scale, dvmax_dec, d_tau, c_ec, c_inv, c_rip, g_ec, g_inv,
+            g_rip, sw, s[tr.S_IINV], v_prev)
+
+
+@njit(cache=True)
 def _advance_tangent(s, ds, m, q, theta, dtheta, omega, domega, omega_emf, domega_emf, ref_theta, ref_omega,
                      dref_theta, dref_omega, n_sub, dtau_out, dpel_out, dcu_out, dfe_out, jac, pr, sx, sy):
     """Re-trace ``train.advance`` over one step from the state ``s`` (a copy; updated) with tangents ``ds``.
@@ -254,29 +379,24 @@ def _advance_tangent(s, ds, m, q, theta, dtheta, omega, domega, omega_emf, domeg
     [W]. Returns the mean air-gap torque (as ``advance``).
 
     Each sub-step first re-traces the primal values in ``advance``'s order (the controller's samples,
-    the motor's RK4, the inverter, the DC bus), keeping the branch taken and the partial derivatives,
-    then updates every knot's tangent in one loop (the directions do not interact).
+    the motor's RK4, the inverter, the DC bus: :func:`_primal_substep`), keeping the branch taken and the
+    partial derivatives, then updates every knot's tangent in one loop (the directions do not interact):
+    the controller's, then the motor's, the inverter's and the DC bus's.
     """
     nd = ds.shape[0]
     losses = dcu_out.shape[0] > 0
     dt = q[tr.Q_DT]
-    r_inv = q[tr.Q_RINV]
     cap = q[tr.Q_CAP]
     k = int(s[tr.S_K])
-    n_p = int(q[tr.Q_NP])
-    n_v = int(q[tr.Q_NV])
-    n_i = int(q[tr.Q_NI])
     mode = int(q[tr.Q_MODE])
-    limits = q[tr.Q_LIMITS] > 0.5
-    r = m[mot.M_R]
     g_t = 1.0 / (m[mot.M_R] + m[mot.M_RC])
-    a_t = 1.0 - r * g_t
+    a_t = 1.0 - m[mot.M_R] * g_t
     kpp = q[tr.Q_KPP]
     kff = q[tr.Q_KFF]
     kpv = q[tr.Q_KPV]
-    kiv = q[tr.Q_KIV] * n_v * dt
+    kiv = q[tr.Q_KIV] * int(q[tr.Q_NV]) * dt
     kp = q[tr.Q_KPI]
-    ki = q[tr.Q_KII] * n_i * dt
+    ki = q[tr.Q_KII] * int(q[tr.Q_NI]) * dt
     decay = q[tr.Q_RDECAY]
     tau_int = 0.0
     for i in range(nd):
@@ -289,109 +409,9 @@ def _advance_tangent(s, ds, m, q, theta, dtheta, omega, domega, omega_emf, domeg
     for sub in range(n_sub):
         kk = k + sub
         # ---- the primal values, in advance's order
-        i_d, i_q, _, _ = mot.terminal_currents(s[tr.S_IDM], s[tr.S_IQM], s[tr.S_VD], s[tr.S_VQ], m)
-        s[tr.S_ID] = i_d
-        s[tr.S_IQ] = i_q
-        dt_ = q[tr.Q_DT]
-        pos = kk % n_p == 0
-        vel = kk % n_v == 0
-        cur = kk % n_i == 0
-        hit_v = False
-        if pos:  # train._sample_controller, one-sample delays
-            s[tr.S_WPOS] = s[tr.S_WPOS_NEXT]
-            if mode == 0:
-                s[tr.S_WPOS_NEXT] = q[tr.Q_KPP] * (ref_theta[kk] - theta)
-            else:
-                s[tr.S_WPOS_NEXT] = 0.0
-        if vel:
-            s[tr.S_IQREF] = s[tr.S_IQREF_NEXT]
-            if mode == 2:
-                s[tr.S_IQREF_NEXT] = q[tr.Q_IQFIX]
-            else:
-                if mode == 1:
-                    w_dag = q[tr.Q_WDFIX]
-                else:
-                    w_dag = s[tr.S_WPOS] + q[tr.Q_KFF] * ref_omega[kk]
-                s[tr.S_WDAG] = w_dag
-                ilim = q[tr.Q_IMAX] if limits else np.inf
-                out, integ, hit_v = ctl.pi_step(w_dag - omega, s[tr.S_INT_V], q[tr.Q_KPV], q[tr.Q_KIV], n_v * dt_,
-                                                ilim)
-                s[tr.S_IQREF_NEXT] = out
-                s[tr.S_INT_V] = integ
-                if hit_v:  # current limit: the output is the constant limit, the integrator frozen
-                    s[tr.S_NILIM] += 1.0
-        hit_c = False
-        vd_u = 0.0
-        vq_u = 0.0
-        mag = 1.0
-        scale = 1.0
-        dvmax_dec = 0.0
-        if cur:
-            s[tr.S_VD] = s[tr.S_VD_NEXT]
-            s[tr.S_VQ] = s[tr.S_VQ_NEXT]
-            t_i = n_i * dt_
-            vd_u, integ_d, _ = ctl.pi_step(0.0 - s[tr.S_ID], s[tr.S_INT_D], q[tr.Q_KPI], q[tr.Q_KII], t_i, np.inf)
-            vq_u, integ_q, _ = ctl.pi_step(s[tr.S_IQREF] - s[tr.S_IQ], s[tr.S_INT_Q], q[tr.Q_KPI], q[tr.Q_KII], t_i,
-                                           np.inf)
-            vd_l, vq_l = vd_u, vq_u
-            if limits:
-                v_max = drv.bus_voltage(s[tr.S_EC], q[tr.Q_CAP]) / math.sqrt(3.0)
-                vd_l, vq_l, hit_c = ctl.limit_voltage(vd_u, vq_u, v_max)
-                if hit_c:  # the voltage vector scaled to the limit (E19), the integrators frozen
-                    mag = math.sqrt(vd_u * vd_u + vq_u * vq_u)
-                    scale = v_max / mag
-                    # d v_max / d E_C = 1 / (C v_dc sqrt 3) with v_dc = sqrt(2 E_C / C)
-                    dvmax_dec = 1.0 / (cap * math.sqrt(2.0 * s[tr.S_EC] / cap) * math.sqrt(3.0))
-            if hit_c:
-                s[tr.S_NVLIM] += 1.0
-            else:
-                s[tr.S_INT_D] = integ_d
-                s[tr.S_INT_Q] = integ_q
-            s[tr.S_VD_NEXT] = vd_l
-            s[tr.S_VQ_NEXT] = vq_l
-        # motor RK4 over the sub-step
-        vd = s[tr.S_VD]
-        vq = s[tr.S_VQ]
-        x1 = s[tr.S_IDM]
-        y1 = s[tr.S_IQM]
-        a1, b1, t1, pp1, pc1, pf1, pd1 = tr._rates(x1, y1, vd, vq, omega_emf, m, r_inv)
-        x2 = x1 + 0.5 * dt * a1
-        y2 = y1 + 0.5 * dt * b1
-        a2, b2, t2, pp2, pc2, pf2, pd2 = tr._rates(x2, y2, vd, vq, omega_emf, m, r_inv)
-        x3 = x1 + 0.5 * dt * a2
-        y3 = y1 + 0.5 * dt * b2
-        a3, b3, t3, pp3, pc3, pf3, pd3 = tr._rates(x3, y3, vd, vq, omega_emf, m, r_inv)
-        x4 = x1 + dt * a3
-        y4 = y1 + dt * b3
-        a4, b4, t4, pp4, pc4, pf4, pd4 = tr._rates(x4, y4, vd, vq, omega_emf, m, r_inv)
-        w6 = dt / 6.0
-        _motor_jacobian_at(x1, y1, x2, y2, x3, y3, x4, y4, vd, vq, omega_emf, m, r_inv, dt, jac, pr, sx, sy)
-        s[tr.S_IDM] = x1 + w6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        s[tr.S_IQM] = y1 + w6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-        d_tau = w6 * (t1 + 2.0 * t2 + 2.0 * t3 + t4)
-        d_pmsm = w6 * (pp1 + 2.0 * pp2 + 2.0 * pp3 + pp4)
-        d_cd = w6 * (pd1 + 2.0 * pd2 + 2.0 * pd3 + pd4)
-        i_inv = s[tr.S_IINV]
-        d_sw = q[tr.Q_KIGBT] * abs(i_inv) * dt
-        d_li = q[tr.Q_PLI] * dt
-        d_inv = d_pmsm + d_li + d_cd + d_sw
-        e_c = s[tr.S_EC]
-        v_prev = drv.bus_voltage(e_c, cap)
-        i_rip = s[tr.S_IRIP]
-        ec_new, _, _ = drv.dc_bus_step(e_c, d_inv, i_rip, q[tr.Q_VUP], q[tr.Q_VON], cap, q[tr.Q_FREQ],
-                                       q[tr.Q_AFE] > 0.5)
-        c_ec, c_inv, c_rip, g_ec, g_inv, g_rip = _dc_bus_partials(e_c, d_inv, i_rip, q[tr.Q_VUP], q[tr.Q_VON], cap,
-                                                                  q[tr.Q_FREQ], q[tr.Q_AFE] > 0.5)
-        s[tr.S_EC] = ec_new
-        s[tr.S_IINV] = d_inv / dt / v_prev
-        s[tr.S_IRIP] = s[tr.S_IINV] + decay * (s[tr.S_IRIP] - s[tr.S_IINV])
-        if i_inv > 0.0:
-            sw = q[tr.Q_KIGBT] * dt
-        elif i_inv < 0.0:
-            sw = -q[tr.Q_KIGBT] * dt
-        else:
-            sw = 0.0
-        i_inv_new = s[tr.S_IINV]
+        (pos, vel, cur, hit_v, hit_c, vd_u, vq_u, mag, scale, dvmax_dec, d_tau, c_ec, c_inv, c_rip, g_ec, g_inv, g_rip,
+         sw, i_inv_new, v_prev) = _primal_substep(s, q, m, kk, theta, omega, omega_emf, ref_theta, ref_omega, jac, pr,
+                                                  sx, sy)
         tau_int += d_tau
         j00, j01, j02, j03, j04 = jac[0, 0], jac[0, 1], jac[0, 2], jac[0, 3], jac[0, 4]
         j10, j11, j12, j13, j14 = jac[1, 0], jac[1, 1], jac[1, 2], jac[1, 3], jac[1, 4]
