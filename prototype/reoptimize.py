@@ -22,6 +22,7 @@ from pathlib import Path
 
 from . import sizing as sz
 from .errors import PrototypeError
+from .optimize.request import DEFAULTS as OPTIMIZER_DEFAULTS
 
 #: the case store of the re-optimisations, under ``--out``
 STORE_NAME = "reoptimize.db"
@@ -29,9 +30,9 @@ STORE_NAME = "reoptimize.db"
 BATCH_NAME = "size-reoptimize"
 #: label of the rig's own motor (catalogue names are the other labels)
 OWN = "rig"
-#: the optimisation request of every motor (keys of prototype.batch.OPTIMIZE_DEFAULTS), before the limits
-REQUEST = {"cost": "energy", "spline": "cubic", "breakpoints": 10, "fidelity": "reduced", "starts": 1,
-           "verify": True, "seed": 0}
+#: the optimisation request of every motor (keys of prototype.batch.OPTIMIZE_DEFAULTS, the optimiser's
+#: defaults), before the limits
+REQUEST = {k: OPTIMIZER_DEFAULTS[k] for k in ("cost", "spline", "breakpoints", "fidelity", "starts", "verify", "seed")}
 
 
 def rating_overrides(motor: sz.CatalogMotor, drive: sz.CatalogDrive) -> dict:

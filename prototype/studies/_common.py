@@ -14,6 +14,7 @@ import json
 import logging
 import time
 
+from prototype.optimize.request import DEFAULTS as OPTIMIZER_DEFAULTS
 from prototype.rig import load_rig
 from prototype.simulation import Simulation, cam_from_rig
 
@@ -45,7 +46,7 @@ def optimum_status(res):
     return "INFEASIBLE" if feasible is False else "NOT CONVERGED"
 
 #: optimiser settings of the full studies and of their quick versions (tests, a first look)
-FULL = dict(fidelity="reduced", verify=True, max_iterations=100)
+FULL = {k: OPTIMIZER_DEFAULTS[k] for k in ("fidelity", "verify", "max_iterations")}  # the optimiser's defaults
 QUICK = dict(fidelity="reduced", verify=False, max_iterations=6, polish_iterations=0)
 
 
