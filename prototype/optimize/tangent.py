@@ -242,13 +242,14 @@ def _dc_bus_partials(e_c, e_inv, i_inv_prev, v_up, v_on, cap, freq, afe):
 
 
 @njit(cache=True)
-def _primal_substep(s, q, m, kk, theta, omega, omega_emf, ref_theta, ref_omega, jac, pr, sx, sy):
+def _primal_substep(s, q, m, kk, theta, omega, omega_emf, ref_theta_k, ref_omega_k, jac, pr, sx, sy):
     """One sub-step of ``train.advance`` re-traced from the state ``s`` (updated), keeping what the tangents need.
 
     In ``advance``'s order: the controller's samples (the measured currents, E12; the position loop; the
     velocity loop with the current limit and anti-windup; the current loops with the voltage limit, E19),
     the motor's RK4 (its sub-step Jacobian into ``jac``, :func:`_motor_jacobian_at`), the inverter and the
-    DC bus. Returns the loops sampled ``(pos, vel, cur)``, the limits hit ``(hit_v, hit_c)``, at the voltage
+    DC bus; ``ref_theta_k``, ``ref_omega_k``: the motor-side reference at sub-step ``kk`` [rad, rad/s]. Returns
+    the loops sampled ``(pos, vel, cur)``, the limits hit ``(hit_v, hit_c)``, at the voltage
     limit the unlimited voltages ``vd_u, vq_u`` [V], their magnitude ``mag`` [V], the scale ``v_max / mag``
     and ``d v_max / d E_C`` [V/J]; the torque integral ``d_tau`` [N m s], the DC bus's partials ``(c_ec,
     c_inv, c_rip, g_ec, g_inv, g_rip)`` (:func:`_dc_bus_partials`), the slope ``sw`` [J/A] of the
@@ -272,7 +273,7 @@ def _primal_substep(s, q, m, kk, theta, omega, omega_emf, ref_theta, ref_omega, 
     if pos:  # train._sample_controller, one-sample delays
         s[tr.S_WPOS] = s[tr.S_WPOS_NEXT]
         if mode == 0:
-            s[tr.S_WPOS_NEXT] = q[tr.Q_KPP] * (ref_theta[kk] - theta)
+            s[tr.S_WPOS_NEXT] = q[tr.Q_KPP] * (ref_theta_k - theta)
         else:
             s[tr.S_WPOS_NEXT] = 0.0
     if vel:
@@ -283,7 +284,7 @@ def _primal_substep(s, q, m, kk, theta, omega, omega_emf, ref_theta, ref_omega, 
             if mode == 1:
                 w_dag = q[tr.Q_WDFIX]
             else:
-                w_dag = s[tr.S_WPOS] + q[tr.Q_KFF] * ref_omega[kk]
+                w_dag = s[tr.S_WPOS] + q[tr.Q_KFF] * ref_omega_k
             s[tr.S_WDAG] = w_dag
             ilim = q[tr.Q_IMAX] if limits else np.inf
             out, integ, hit_v = ctl.pi_step(w_dag - omega, s[tr.S_INT_V], q[tr.Q_KPV], q[tr.Q_KIV], n_v * dt, ilim)
@@ -410,8 +411,8 @@ def _advance_tangent(s, ds, m, q, theta, dtheta, omega, domega, omega_emf, domeg
         kk = k + sub
         # ---- the primal values, in advance's order
         (pos, vel, cur, hit_v, hit_c, vd_u, vq_u, mag, scale, dvmax_dec, d_tau, c_ec, c_inv, c_rip, g_ec, g_inv, g_rip,
-         sw, i_inv_new, v_prev) = _primal_substep(s, q, m, kk, theta, omega, omega_emf, ref_theta, ref_omega, jac, pr,
-                                                  sx, sy)
+         sw, i_inv_new, v_prev) = _primal_substep(s, q, m, kk, theta, omega, omega_emf, ref_theta[kk], ref_omega[kk],
+                                                  jac, pr, sx, sy)
         tau_int += d_tau
         j00, j01, j02, j03, j04 = jac[0, 0], jac[0, 1], jac[0, 2], jac[0, 3], jac[0, 4]
         j10, j11, j12, j13, j14 = jac[1, 0], jac[1, 1], jac[1, 2], jac[1, 3], jac[1, 4]
