@@ -4,6 +4,7 @@ from __future__ import annotations
 import logging
 
 from ..defaults import FIDELITIES
+from ..optimize import DEFAULTS as D, GRADIENTS
 from .options import _add_output, _add_rig, _add_set, _load_rig, _positive_int
 from .output import _result, _say, output_folder, write_json
 from .status import EXIT_NOT_ACCEPTABLE, EXIT_OK
@@ -15,21 +16,25 @@ def add_optimize_parser(sub):
     """``prototype optimize``: cost, spline, starts, iterations, gradients and the limits."""
     p = sub.add_parser("optimize", help="SQP-optimise the free cam segments for a cost; verify on multibody")
     _add_rig(p)
-    p.add_argument("--cost", default="energy", help="energy (default), peak_power, torque_rms or torque_peak")
-    p.add_argument("--spline", default="cubic", help="cubic (default) or quintic breakpoint splines")
-    p.add_argument("--breakpoints", type=int, default=10, metavar="N", help="subintervals per free segment, > 3 (default 10)")
-    p.add_argument("--fidelity", choices=FIDELITIES, default="reduced",
-                   help="fidelity of the optimisation (default reduced); polish and verification use multibody")
-    p.add_argument("--starts", type=_positive_int, default=1, metavar="K", help="SLSQP starts: Poly5 + K-1 perturbed (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the multi-start perturbations (default 0)")
-    p.add_argument("--cycle", type=int, default=0, help="cycle the cost is evaluated on (default 0: the first from rest)")
-    p.add_argument("--max-iterations", type=_positive_int, default=100, help="SLSQP iterations per start (default 100)")
-    p.add_argument("--polish-iterations", type=int, default=3,
+    p.add_argument("--cost", default=D["cost"], help=f"energy, peak_power, torque_rms or torque_peak (default {D['cost']})")
+    p.add_argument("--spline", default=D["spline"], help=f"cubic or quintic breakpoint splines (default {D['spline']})")
+    p.add_argument("--breakpoints", type=int, default=D["breakpoints"], metavar="N",
+                   help=f"subintervals per free segment, > 3 (default {D['breakpoints']})")
+    p.add_argument("--fidelity", choices=FIDELITIES, default=D["fidelity"],
+                   help=f"fidelity of the optimisation (default {D['fidelity']}); polish and verification use multibody")
+    p.add_argument("--starts", type=_positive_int, default=D["starts"], metavar="K",
+                   help=f"SLSQP starts: Poly5 + K-1 perturbed (default {D['starts']})")
+    p.add_argument("--seed", type=int, default=D["seed"], help=f"seed of the multi-start perturbations (default {D['seed']})")
+    p.add_argument("--cycle", type=int, default=D["cycle"],
+                   help=f"cycle the cost is evaluated on (default {D['cycle']}: the first from rest)")
+    p.add_argument("--max-iterations", type=_positive_int, default=D["max_iterations"],
+                   help=f"SLSQP iterations per start (default {D['max_iterations']})")
+    p.add_argument("--polish-iterations", type=int, default=D["polish_iterations"],
                    help="multibody polish: rounds of the measured correction (exact gradients) or SLSQP iterations "
-                        "(finite differences); default 3")
-    p.add_argument("--gradients", choices=("exact", "finite-difference"), default="exact",
-                   help="derivatives of the simulated outputs: exact (tangent-linear reduced model, default) or "
-                        "finite-difference (central differences)")
+                        f"(finite differences); default {D['polish_iterations']}")
+    p.add_argument("--gradients", choices=GRADIENTS, default=D["gradients"],
+                   help="derivatives of the simulated outputs: exact (tangent-linear reduced model) or "
+                        f"finite-difference (central differences); default {D['gradients']}")
     _add_tracking_and_torque_limits(p)
     p.add_argument("--max-speed", type=float, default=None, metavar="RAD_S", help="w_max [rad/s] (default: 3 x Poly5 peak)")
     p.add_argument("--max-acceleration", type=float, default=None, metavar="RAD_S2", help="alpha_max [rad/s^2] (default: 3 x Poly5 peak)")
@@ -52,14 +57,16 @@ def add_pareto_parser(sub):
                                       "each point verified on multibody")
     _add_rig(p)
     p.add_argument("--points", type=_positive_int, default=10, metavar="N", help="caps of the sweep, 2 to 100 (default 10)")
-    p.add_argument("--spline", default="cubic", help="cubic (default) or quintic breakpoint splines")
-    p.add_argument("--breakpoints", type=int, default=10, metavar="N", help="subintervals per free segment, > 3 (default 10)")
+    p.add_argument("--spline", default=D["spline"], help=f"cubic or quintic breakpoint splines (default {D['spline']})")
+    p.add_argument("--breakpoints", type=int, default=D["breakpoints"], metavar="N",
+                   help=f"subintervals per free segment, > 3 (default {D['breakpoints']})")
     p.add_argument("--starts", type=_positive_int, default=3, metavar="K",
                    help="SLSQP starts of the peak-power optimum: Poly5 + K-1 perturbed (default 3)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the perturbed starts (default 0)")
+    p.add_argument("--seed", type=int, default=D["seed"], help=f"seed of the perturbed starts (default {D['seed']})")
     p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
                    help="worker processes (the two optima, then the two chains side by side; default 1)")
-    p.add_argument("--max-iterations", type=_positive_int, default=100, help="SLSQP iterations per solve (default 100)")
+    p.add_argument("--max-iterations", type=_positive_int, default=D["max_iterations"],
+                   help=f"SLSQP iterations per solve (default {D['max_iterations']})")
     _add_tracking_and_torque_limits(p)
     _add_output(p, "print pareto.json on stdout instead of the table")
     p.add_argument("--no-figures", action="store_true", help="skip the figure")

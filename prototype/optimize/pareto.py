@@ -115,6 +115,15 @@ class ParetoResult:
             "cap_rtol": CAP_RTOL, "feasibility_tol": FEASIBILITY_TOL,
         })
 
+    def plot(self, path=None):
+        """The front with Poly5 and the two single-objective optima (:func:`prototype.plots.pareto_figure`).
+
+        Returns a :class:`matplotlib.figure.Figure`; ``path``: also written there.
+        """
+        from .. import plots
+
+        return plots.pareto_figure(self, path)
+
     def write(self, out_dir, figures=True):
         """Write pareto.csv, pareto.json, every point's law.json (and the optima's) and pareto.png."""
         from ..motion.cam import Cam

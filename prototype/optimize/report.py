@@ -76,6 +76,18 @@ class CamOptimizeResult(OptimizeResult):
     def __str__(self) -> str:
         return self.__repr__()
 
+    def plot(self, path=None):
+        """The optimal law against the initial Poly5: angle, speed, acceleration, jerk, motor torque and grid
+        power of the verification runs, the limits drawn (:func:`prototype.plots.optimum_figure`).
+
+        Returns a :class:`matplotlib.figure.Figure`; ``path``: also written there.
+        """
+        from .. import plots
+
+        return plots.optimum_figure(self["initial_cam"], self["cam"], self.get("initial_result"),
+                                    self.get("optimal_result"), self.get("limits"), path,
+                                    title=f"{self.get('cost', '')} optimum against Poly5 (dashed red: limits)")
+
     def _repr_html_(self) -> str:
         import html
 

@@ -60,3 +60,16 @@ def test_sizing_report_plot(run):
                   sz.drive_ratings_from_rig(RIG))
     fig = _untouched(lambda: rep.plot())
     assert isinstance(fig, Figure) and fig.axes
+
+
+def test_pareto_result_plot():
+    from prototype.optimize.pareto import ParetoResult
+
+    pts = [{"index": i, "grid_energy_J": e, "peak_grid_power_W": p, "status": "front", "on_front": True,
+            "feasible": True} for i, (e, p) in enumerate([(10.0, 500.0), (11.0, 400.0)])]  # invented points
+    front = ParetoResult(rig="invented", points=pts, energy_optimum={"grid_energy_J": 9.9, "peak_grid_power_W": 510.0},
+                         peak_optimum={"grid_energy_J": 12.5, "peak_grid_power_W": 295.0},
+                         poly5={"grid_energy_J": 14.0, "peak_grid_power_W": 900.0}, caps=[500.0, 400.0], settings={},
+                         wall_time_s=0.0)
+    fig = _untouched(lambda: front.plot())
+    assert isinstance(fig, Figure) and fig.axes
