@@ -13,7 +13,7 @@ cascade. The comparison case puts every axis on its own drive's bus.
 docs/machines.md); ``MachineSimulation(machine, fidelity=...).run(cycles)``
 simulates it and returns a :class:`MachineResult`. Both fidelities advance all
 axes in lock-step, step by step: ``reduced`` in one compiled loop, ``multibody``
-with every linkage in one Exudyn system (:class:`prototype.mechanism.multibody.MachineModel`).
+with every linkage in one Exudyn system (:class:`prototype.mechanism.multibody_machine.MachineModel`).
 """
 from __future__ import annotations
 
@@ -503,7 +503,7 @@ class MachineSimulation:
         key = tuple((b.rig.linkage, b.rig.reflected_inertia()) for b in builds)
         if self._model is None or self._model_key != key:
             self.close()
-            from .mechanism.multibody import MachineModel
+            from .mechanism.multibody_machine import MachineModel
 
             self._model = MachineModel([(b.rig.linkage, b.configurations, b.rig.reflected_inertia()) for b in builds])
             self._model_key = key
