@@ -33,11 +33,11 @@ import json
 import math
 import os
 import re
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from . import tomlfile as tomllib
 from .errors import PrototypeError, RigError
 from .mechanism import linkage as lkmod
 

@@ -1,13 +1,8 @@
 """Reading the project's TOML files (rigs, batches, trace mappings) with one-line errors."""
 from __future__ import annotations
 
-import sys
+import tomllib
 from pathlib import Path
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 TOMLDecodeError = tomllib.TOMLDecodeError
 loads = tomllib.loads

@@ -103,3 +103,20 @@ def test_the_seed_paper_is_cited_by_its_title():
              "Experimental Evaluation")
     for name in ("README.md", "docs/physics.md", "docs/reference-rig.md"):
         assert title in " ".join((ROOT / name).read_text().split()), name
+
+
+def test_no_placeholder_left_in_the_docs():
+    """A merge once left 'about XXXS s' in the README's set-up paragraph: no placeholder survives."""
+    import re
+
+    texts = [ROOT / "README.md", *DOCS.rglob("*.md")]
+    found = [(p.name, m.group(0)) for p in texts for m in re.finditer(r"\bX{3,}\w*|\bTODO\b|\bFIXME\b", p.read_text())]
+    assert found == []
+
+
+def test_the_declared_python_is_the_one_scipy_needs():
+    """requires-python and the scipy floor agree: scipy >= 1.16 (the optimiser's SLSQP callback with
+    intermediate results) is published for Python >= 3.11 only."""
+    text = (ROOT / "pyproject.toml").read_text()
+    assert 'requires-python = ">=3.11"' in text and '"scipy>=1.16"' in text
+    assert "Python :: 3.10" not in text
