@@ -391,7 +391,44 @@ def _check_friction(linkage):
             raise SimulationError(f"joint '{j.name}': friction speed zone must be > 0")
 
 
-class MultibodyModel:
+class _ExudynSystem:
+    """What both Exudyn models share: the pre-step hook that runs the caller's step function (an exception
+    in it stops the solve and is re-raised after it), and the system's release (``close``, a context
+    manager, best effort at collection). Subclasses set ``_sc``, ``_hook``, ``_hook_error`` and ``_closed``."""
+
+    def _exudyn_prestep(self, mbs, t):  # Exudyn passes the END time of the coming step
+        hook = self._hook
+        if hook is None:
+            return True
+        try:
+            hook()
+        except BaseException as exc:  # noqa: BLE001 - re-raised after the solve
+            self._hook_error = exc
+            return False
+        return True
+
+    def close(self) -> None:
+        """Release the Exudyn system (``SystemContainer.Reset()``); idempotent."""
+        if not self._closed:
+            self._hook = None
+            self._sc.Reset()
+            self._closed = True
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def __del__(self):  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+class MultibodyModel(_ExudynSystem):
     """Exudyn model of a linkage, built once from its graph.
 
     Parameters
@@ -634,17 +671,6 @@ class MultibodyModel:
         if self._closed:
             raise SimulationError("MultibodyModel is closed")
 
-    def _exudyn_prestep(self, mbs, t):  # Exudyn passes the END time of the coming step
-        hook = self._hook
-        if hook is None:
-            return True
-        try:
-            hook()
-        except BaseException as exc:  # noqa: BLE001 - re-raised after the solve
-            self._hook_error = exc
-            return False
-        return True
-
     def _run(self, t_end, step, prestep, record, inverse):
         self._check_open()
         step, n = _steps(t_end, step)
@@ -726,24 +752,3 @@ class MultibodyModel:
             "v": np.array(vs),
             "reactions": {name: flat[:, sl].copy() for name, sl in self._reaction_slices.items()},
         }
-
-    # ------------------------------------------------------------------ close
-    def close(self) -> None:
-        """Release the Exudyn system (``SystemContainer.Reset()``); idempotent."""
-        if not self._closed:
-            self._hook = None
-            self._sc.Reset()
-            self._closed = True
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-        return False
-
-    def __del__(self):  # pragma: no cover - best effort
-        try:
-            self.close()
-        except Exception:
-            pass

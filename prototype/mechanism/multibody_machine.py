@@ -14,10 +14,10 @@ import numpy as np
 from prototype.errors import SimulationError
 from prototype.mechanism.multibody import (DEFAULT_ABSOLUTE_TOLERANCE, DEFAULT_RELATIVE_TOLERANCE,
                                            DEFAULT_SPECTRAL_RADIUS, _add_linkage, _check_friction, _consistent,
-                                           _prepare_run, _set_state, _settings, _steps)
+                                           _ExudynSystem, _prepare_run, _set_state, _settings, _steps)
 
 
-class MachineModel:
+class MachineModel(_ExudynSystem):
     """The linkages of a machine's axes in ONE Exudyn system, advanced together (lock-step).
 
     Each axis is built exactly as :class:`MultibodyModel` builds its linkage
@@ -143,34 +143,3 @@ class MachineModel:
             raise self._hook_error
         if not ok or k_box[0] != n:
             raise SimulationError(f"Exudyn solver stopped after {k_box[0]} of {n} steps")
-
-    def _exudyn_prestep(self, mbs, t):  # Exudyn passes the END time of the coming step
-        hook = self._hook
-        if hook is None:
-            return True
-        try:
-            hook()
-        except BaseException as exc:  # noqa: BLE001 - re-raised after the solve
-            self._hook_error = exc
-            return False
-        return True
-
-    def close(self) -> None:
-        """Release the Exudyn system; idempotent."""
-        if not self._closed:
-            self._hook = None
-            self._sc.Reset()
-            self._closed = True
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-        return False
-
-    def __del__(self):  # pragma: no cover - best effort
-        try:
-            self.close()
-        except Exception:
-            pass
