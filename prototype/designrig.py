@@ -40,6 +40,7 @@ import numpy as np
 from . import tomlfile as tomllib
 from .errors import PrototypeError, RigError
 from .mechanism import linkage as lkmod
+from .rigfile import walk_sections
 
 #: vector keys whose components a design may vary, with the names of their components
 _VECTORS = {
@@ -334,9 +335,6 @@ def dump_raw(raw: dict, comments=()) -> str:
     return "\n".join(lines) + "\n"
 
 
-_SECTION_RE = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\s*(#.*)?$")
-
-
 def _key_line(key):
     return re.compile(r"^(\s*(?:" + re.escape(key) + r'|"' + re.escape(key) + r'")\s*=\s*)(.*?)\s*$')
 
@@ -375,17 +373,9 @@ def _targets(overrides: dict, new_raw: dict) -> dict:
 
 def _edit_text(text: str, targets: dict, name=None, comments=()):
     lines = text.splitlines()
-    section = ""
     section_end = {}
     done = set()
-    for i, line in enumerate(lines):
-        m = _SECTION_RE.match(line)
-        if m and not line.strip().startswith("[["):
-            section = m.group(1).strip().replace('"', "").replace("'", "").replace(" ", "")
-            section_end[section] = i + 1
-            continue
-        if line.strip() and not line.strip().startswith("#") and section:
-            section_end[section] = i + 1
+    for i, line, section in walk_sections(lines, section_end):
         for (sec, key), value in targets.items():
             if sec != section:
                 continue

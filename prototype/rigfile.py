@@ -144,12 +144,11 @@ def rig_file_text(rig, values: dict, path, comment_lines=(), name=None, descript
 _MESH_RE = re.compile(r'^(\s*mesh\s*=\s*)("([^"]*)"|\'([^\']*)\')(.*)$')
 
 
-def _edit_lines(lines, values, src_path, out_dir, name, mark):
-    """Put ``values`` into the keys of ``lines`` (in place), rewrite the mesh paths for ``out_dir`` and the
-    name; returns ``(keys written, {section: index after its last key line})``."""
+def walk_sections(lines, section_end):
+    """``(index, line, table)`` of every line of a TOML text that is not a ``[table]`` header (``table``:
+    the dotted name of the table it is in, ``""`` at the top); ``section_end`` is filled, per table, with the
+    index after its header or its last key line (where a missing key is inserted)."""
     section = ""
-    section_end = {}
-    done = set()
     for i, line in enumerate(lines):
         m = _SECTION_RE.match(line)
         if m and not line.strip().startswith("[["):
@@ -158,6 +157,15 @@ def _edit_lines(lines, values, src_path, out_dir, name, mark):
             continue
         if line.strip() and not line.strip().startswith("#") and section:
             section_end[section] = i + 1
+        yield i, line, section
+
+
+def _edit_lines(lines, values, src_path, out_dir, name, mark):
+    """Put ``values`` into the keys of ``lines`` (in place), rewrite the mesh paths for ``out_dir`` and the
+    name; returns ``(keys written, {section: index after its last key line})``."""
+    section_end = {}
+    done = set()
+    for i, line, section in walk_sections(lines, section_end):
         for key, value in values.items():
             sec, _, k = key.rpartition(".")
             if sec != section:
